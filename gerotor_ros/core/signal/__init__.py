@@ -1,0 +1,1 @@
+"""Signal processing: band RMS and weighting, order tracking, TSA, envelope, indicators."""

@@ -1,0 +1,264 @@
+"""Band RMS in the frequency domain, Parseval-exact for the window used.
+
+For a block ``x`` of ``N`` samples and window ``w`` the one-sided power spectrum is
+normalised so that summing every bin gives ``mean((w*x)**2) / mean(w**2)``; with the
+rectangular window that is exactly the time-domain mean square. Band values are the square
+root of the bins summed inside the band, so ``rms1**2 + rms2**2 == rms_overall**2`` for
+bands that split the axis.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from gerotor_ros.core.errors import SignalError
+from gerotor_ros.core.signal.weighting import a_weighting_power
+
+P_REF_PA = 20e-6
+"""Reference sound pressure for dB SPL (Pa)."""
+
+
+@dataclass(frozen=True)
+class Band:
+    """A frequency band ``[low_hz, high_hz)`` with the name it is published under."""
+
+    name: str
+    low_hz: float
+    high_hz: float
+
+
+def window_function(name: str, n: int) -> NDArray[np.float64]:
+    """Return a periodic analysis window of ``n`` samples (``'hann'`` or ``'rect'``)."""
+    if name == 'rect':
+        return np.ones(n)
+    if name == 'hann':
+        return np.asarray(0.5 - 0.5 * np.cos(2.0 * np.pi * np.arange(n) / n))
+    raise SignalError(f'unknown window {name!r}; use "hann" or "rect"')
+
+
+def power_spectrum(
+    x: NDArray[np.floating], fs: float, window: str = 'hann'
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Return the frequencies and the Parseval-normalised one-sided power per bin.
+
+    Parameters
+    ----------
+    x : ndarray, shape (n,) or (n, channels)
+        Samples along axis 0, in any unit ``u``.
+    fs : float
+        Sample rate in Hz.
+    window : str
+        ``'hann'`` (default) or ``'rect'``.
+
+    Returns
+    -------
+    freqs : ndarray, shape (n // 2 + 1,)
+        Bin frequencies in Hz.
+    power : ndarray, shape (n // 2 + 1,) or (n // 2 + 1, channels)
+        Mean-square contribution of each bin in ``u**2``; ``power.sum(0)`` equals
+        ``mean((w*x)**2) / mean(w**2)``.
+
+    Raises
+    ------
+    SignalError
+        If ``x`` is empty or holds NaN or inf, or ``fs`` is not positive.
+    """
+    x = np.asarray(x, dtype=np.float64)
+    n = x.shape[0]
+    if n < 2:
+        raise SignalError(f'band RMS needs at least 2 samples, got {n}')
+    if not fs > 0:
+        raise SignalError(f'sample rate must be positive, got {fs!r} Hz')
+    if not np.all(np.isfinite(x)):
+        raise SignalError(f'{int(np.count_nonzero(~np.isfinite(x)))} samples are NaN or inf')
+    w = window_function(window, n)
+    wx = x * (w if x.ndim == 1 else w[:, None])
+    spectrum = np.fft.rfft(wx, axis=0)
+    power = np.abs(spectrum) ** 2
+    # One-sided: every bin but DC (and Nyquist for even n) stands for two.
+    scale = np.full(power.shape[0], 2.0)
+    scale[0] = 1.0
+    if n % 2 == 0:
+        scale[-1] = 1.0
+    scale /= n * float(np.sum(w * w))
+    power *= scale if x.ndim == 1 else scale[:, None]
+    return np.asarray(np.fft.rfftfreq(n, 1.0 / fs), dtype=np.float64), power
+
+
+def band_rms_from_power(
+    freqs: NDArray[np.float64], power: NDArray[np.float64], low_hz: float, high_hz: float
+) -> NDArray[np.float64]:
+    """Return the RMS of the bins with ``low_hz <= f < high_hz`` (unit of the samples)."""
+    if not high_hz > low_hz:
+        raise SignalError(f'band upper edge {high_hz} Hz must exceed lower edge {low_hz} Hz')
+    inside = (freqs >= low_hz) & (freqs < high_hz)
+    return np.asarray(np.sqrt(power[inside].sum(axis=0)))
+
+
+def weighted_rms_from_power(
+    freqs: NDArray[np.float64], power: NDArray[np.float64]
+) -> NDArray[np.float64]:
+    """Return the A-weighted RMS (unit of the samples) from a power spectrum."""
+    gain = a_weighting_power(freqs)
+    return np.asarray(np.sqrt(np.tensordot(gain, power, axes=(0, 0))))
+
+
+def spl_db(rms_pa: float | NDArray[np.float64]) -> NDArray[np.float64]:
+    """Return the sound pressure level in dB re 20 uPa of an RMS pressure in Pa."""
+    with np.errstate(divide='ignore'):
+        return np.asarray(20.0 * np.log10(np.asarray(rms_pa) / P_REF_PA))
+
+
+@dataclass(frozen=True)
+class BandLevels:
+    """Band values of one analysis frame.
+
+    Attributes
+    ----------
+    start_index : int
+        Index of the frame's first sample in the stream.
+    values : dict of str to ndarray
+        Band name to per-channel RMS, shape (channels,). ``overall`` is always present,
+        ``dba`` (dB re 20 uPa, A-weighted) when requested.
+    """
+
+    start_index: int
+    values: dict[str, NDArray[np.float64]]
+
+
+def band_levels(
+    x: NDArray[np.floating],
+    fs: float,
+    bands: Sequence[Band],
+    *,
+    window: str = 'hann',
+    a_weighted: bool = False,
+    start_index: int = 0,
+) -> BandLevels:
+    """Compute overall and band RMS (and optionally the A-weighted level) of one frame.
+
+    Parameters
+    ----------
+    x : ndarray, shape (n, channels)
+        One analysis frame.
+    fs : float
+        Sample rate in Hz.
+    bands : sequence of Band
+        Bands to evaluate.
+    window : str
+        Analysis window (``'hann'`` or ``'rect'``).
+    a_weighted : bool
+        Also compute ``dba``: A-weighted level in dB re 20 uPa (samples in Pa).
+    start_index : int
+        Stream index of the first sample, carried into the result.
+    """
+    freqs, power = power_spectrum(np.atleast_2d(x.T).T, fs, window)
+    values = {'overall': np.sqrt(power.sum(axis=0))}
+    for band in bands:
+        values[band.name] = band_rms_from_power(freqs, power, band.low_hz, band.high_hz)
+    if a_weighted:
+        values['dba'] = spl_db(weighted_rms_from_power(freqs, power))
+    return BandLevels(start_index, values)
+
+
+class BandRmsTracker:
+    """Online band RMS over frames of ``frame_length`` samples advanced by ``hop_length``.
+
+    Feed blocks of any size with :meth:`update`; the frames returned are exactly those
+    :func:`band_levels` gives on the concatenated stream at indices ``0, hop, 2*hop, ...``.
+
+    Parameters
+    ----------
+    fs : float
+        Sample rate in Hz.
+    channels : int
+        Number of channels (columns of each block).
+    frame_length : int
+        Samples per analysis frame.
+    hop_length : int
+        Samples between frame starts (``<= frame_length``; equal means no overlap).
+    bands, window, a_weighted
+        As in :func:`band_levels`.
+    """
+
+    def __init__(
+        self,
+        fs: float,
+        channels: int,
+        frame_length: int,
+        hop_length: int,
+        bands: Sequence[Band],
+        *,
+        window: str = 'hann',
+        a_weighted: bool = False,
+    ) -> None:
+        if frame_length < 2:
+            raise SignalError(f'frame_length must be at least 2 samples, got {frame_length}')
+        if not 0 < hop_length <= frame_length:
+            raise SignalError(
+                f'hop_length must be in [1, frame_length={frame_length}], got {hop_length}'
+            )
+        window_function(window, 2)  # reject unknown names now, not at the first frame
+        self.fs = float(fs)
+        self.channels = channels
+        self.frame_length = frame_length
+        self.hop_length = hop_length
+        self.bands = tuple(bands)
+        self.window = window
+        self.a_weighted = a_weighted
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget buffered samples; the next sample gets stream index 0."""
+        self._buffer = np.empty((0, self.channels))
+        self._buffer_start = 0
+
+    @property
+    def next_index(self) -> int:
+        """Return the stream index of the next sample :meth:`update` expects."""
+        return self._buffer_start + self._buffer.shape[0]
+
+    def update(self, block: NDArray[np.floating]) -> list[BandLevels]:
+        """Append ``block`` (shape (n, channels)) and return every frame it completes.
+
+        Raises
+        ------
+        SignalError
+            If the block has the wrong number of channels or holds NaN/inf; the tracker's
+            state is left unchanged so the caller can drop the block and go on.
+        """
+        block = np.asarray(block, dtype=np.float64)
+        if block.ndim != 2 or block.shape[1] != self.channels:
+            raise SignalError(f'expected a block of shape (n, {self.channels}), got {block.shape}')
+        if not np.all(np.isfinite(block)):
+            raise SignalError(
+                f'block holds {int(np.count_nonzero(~np.isfinite(block)))} NaN/inf samples'
+            )
+        self._buffer = np.concatenate([self._buffer, block])
+        frames = []
+        offset = 0
+        while self._buffer.shape[0] - offset >= self.frame_length:
+            frame = self._buffer[offset : offset + self.frame_length]
+            frames.append(
+                band_levels(
+                    frame,
+                    self.fs,
+                    self.bands,
+                    window=self.window,
+                    a_weighted=self.a_weighted,
+                    start_index=self._buffer_start + offset,
+                )
+            )
+            offset += self.hop_length
+        self._buffer = self._buffer[offset:]
+        self._buffer_start += offset
+        return frames
+
+    def skip(self, n_samples: int) -> None:
+        """Account for ``n_samples`` dropped samples: restart framing after the gap."""
+        self._buffer_start = self.next_index + n_samples
+        self._buffer = np.empty((0, self.channels))

@@ -1,0 +1,116 @@
+"""The DAQ stream description carried on ``daq/info`` (JSON) and its validation."""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+from gerotor_ros.core.errors import SignalError
+
+SOURCES = ('sim', 'nidaqmx', 'sounddevice', 'file')
+"""Allowed values of :attr:`StreamInfo.source`."""
+
+
+@dataclass(frozen=True)
+class ChannelInfo:
+    """One DAQ channel: name (``accel_x``, ``mic``, ``tach``, ...), unit, sensitivity."""
+
+    name: str
+    unit: str
+    sensitivity: float | None = None
+    sensitivity_unit: str | None = None
+
+
+@dataclass(frozen=True)
+class StreamInfo:
+    """Description of a ``daq/frames`` stream.
+
+    Attributes
+    ----------
+    sample_rate_hz : float
+        Sample rate of every channel, Hz.
+    block_size : int
+        Samples per published block.
+    channels : tuple of ChannelInfo
+        Channels in the column order of each block.
+    source : str
+        One of :data:`SOURCES`.
+    extra : dict
+        Everything else the source reports (model parameters and operating point for
+        ``sim``, device names for hardware), passed through untouched.
+    """
+
+    sample_rate_hz: float
+    block_size: int
+    channels: tuple[ChannelInfo, ...]
+    source: str
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def channel_names(self) -> list[str]:
+        """Return the channel names in column order."""
+        return [c.name for c in self.channels]
+
+    def to_json(self) -> str:
+        """Return the JSON text published on ``daq/info``."""
+        document: dict[str, Any] = dict(self.extra)
+        document.update(
+            sample_rate_hz=self.sample_rate_hz,
+            block_size=self.block_size,
+            channels=[
+                {k: v for k, v in asdict(c).items() if v is not None} for c in self.channels
+            ],
+            source=self.source,
+        )
+        return json.dumps(document, sort_keys=True)
+
+    @classmethod
+    def from_json(cls, text: str) -> StreamInfo:
+        """Parse and validate ``daq/info`` JSON.
+
+        Raises
+        ------
+        SignalError
+            Naming the missing or invalid field.
+        """
+        try:
+            document = json.loads(text)
+        except json.JSONDecodeError as exc:
+            raise SignalError(f'daq/info is not valid JSON: {exc}') from None
+        if not isinstance(document, dict):
+            raise SignalError('daq/info must be a JSON object')
+        missing = [
+            k for k in ('sample_rate_hz', 'block_size', 'channels', 'source') if k not in document
+        ]
+        if missing:
+            raise SignalError(f'daq/info lacks {", ".join(missing)}')
+        fs = document.pop('sample_rate_hz')
+        if not isinstance(fs, (int, float)) or not math.isfinite(fs) or fs <= 0:
+            raise SignalError(f'daq/info sample_rate_hz must be a positive number, got {fs!r}')
+        block = document.pop('block_size')
+        if not isinstance(block, int) or block <= 0:
+            raise SignalError(f'daq/info block_size must be a positive integer, got {block!r}')
+        raw_channels = document.pop('channels')
+        if not isinstance(raw_channels, list) or not raw_channels:
+            raise SignalError('daq/info channels must be a non-empty list')
+        channels = []
+        for entry in raw_channels:
+            if not isinstance(entry, dict) or 'name' not in entry or 'unit' not in entry:
+                raise SignalError(f'daq/info channel entry needs name and unit, got {entry!r}')
+            channels.append(
+                ChannelInfo(
+                    str(entry['name']),
+                    str(entry['unit']),
+                    entry.get('sensitivity'),
+                    entry.get('sensitivity_unit'),
+                )
+            )
+        names = [c.name for c in channels]
+        if len(set(names)) != len(names):
+            raise SignalError(f'daq/info channel names repeat: {names}')
+        source = document.pop('source')
+        if source not in SOURCES:
+            raise SignalError(f'daq/info source {source!r} is not one of {", ".join(SOURCES)}')
+        return cls(float(fs), block, tuple(channels), source, document)

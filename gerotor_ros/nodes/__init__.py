@@ -1,0 +1,1 @@
+"""One thin module per executable; each exposes ``main(args=None)``."""

@@ -1,0 +1,143 @@
+"""``band_rms`` node: overall and band RMS and the A-weighted level of every DAQ channel.
+
+Subscribes ``daq/info`` and ``daq/frames``; publishes one ``sensor_msgs/JointState`` per
+channel on ``band_rms/<channel>`` (names = value names with units, positions = values,
+stamp = time of the analysis frame's first sample) and its status on ``/diagnostics``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+from sensor_msgs.msg import JointState
+
+from gerotor_ros.core.errors import SignalError
+from gerotor_ros.core.params import ParamSet, ParamSpec, split_list
+from gerotor_ros.core.signal.bands import Band, BandLevels, BandRmsTracker
+from gerotor_ros.core.stream import StreamInfo
+from gerotor_ros.ros import qos
+from gerotor_ros.ros.frames import ns_to_stamp
+from gerotor_ros.ros.node import GerotorNode, run_node
+from gerotor_ros.ros.stream_input import StreamInput
+
+SPECS = ParamSet(
+    [
+        ParamSpec('frame_duration_s', 0.16, 's', 'Length of each analysis frame', 1e-3, 60.0),
+        ParamSpec(
+            'update_period_s', 0.16, 's', 'Time between published values (frame hop)', 1e-3, 60.0
+        ),
+        ParamSpec(
+            'band_split_hz', 3000.0, 'Hz', 'Edge between rms1 (below) and rms2 (above)', 1.0, 1e6
+        ),
+        ParamSpec(
+            'extra_bands_hz',
+            [3000.0, 8000.0],
+            'Hz',
+            'Further bands as flat [low, high, ...] pairs, published as band_<low>_<high>',
+            0.0,
+            1e6,
+        ),
+        ParamSpec('window', 'hann', '', 'Analysis window', choices=('hann', 'rect')),
+        ParamSpec(
+            'a_weighted_channels', ['mic'], '', 'Channels (in Pa) that also get the dBA level'
+        ),
+        ParamSpec('exclude_channels', ['tach'], '', 'Channels not analysed'),
+    ]
+)
+
+
+def value_names(bands: Sequence[Band], unit: str, a_weighted: bool) -> list[str]:
+    """Return the JointState names of one channel, units in the names (``rms2_m_s2``)."""
+    suffix = {'m/s^2': 'm_s2', 'Pa': 'pa', 'V': 'v'}.get(unit, unit.replace('/', '_'))
+    names = [f'rms_overall_{suffix}'] + [f'{b.name}_{suffix}' for b in bands]
+    return names + (['dba'] if a_weighted else [])
+
+
+class BandRmsNode(GerotorNode):
+    """Adapter: daq/frames -> :class:`BandRmsTracker` per channel group -> JointState."""
+
+    SPECS = SPECS
+
+    def __init__(self) -> None:
+        super().__init__('band_rms')
+        self.bands = self._bands(self.params)
+        self.trackers: dict[str, BandRmsTracker] = {}
+        self.columns: dict[str, int] = {}
+        self.publishers_: dict[str, Any] = {}
+        self.units: dict[str, str] = {}
+        self.frames_published = 0
+        self.input = StreamInput(self, self._on_info, self._on_block, self._on_gap)
+
+    @staticmethod
+    def _bands(params: dict[str, Any]) -> list[Band]:
+        split = params['band_split_hz']
+        bands = [Band('rms1', 0.0, split), Band('rms2', split, float('inf'))]
+        for low, high in split_list(params['extra_bands_hz'], 2, 'extra_bands_hz'):
+            bands.append(Band(f'band_{low:g}_{high:g}', low, high))
+        return bands
+
+    def _on_info(self, info: StreamInfo) -> None:
+        fs = info.sample_rate_hz
+        frame = max(2, round(self.params['frame_duration_s'] * fs))
+        hop = min(frame, max(1, round(self.params['update_period_s'] * fs)))
+        self.trackers.clear()
+        for column, channel in enumerate(info.channels):
+            if channel.name in self.params['exclude_channels']:
+                continue
+            weighted = channel.name in self.params['a_weighted_channels']
+            self.trackers[channel.name] = BandRmsTracker(
+                fs, 1, frame, hop, self.bands, window=self.params['window'], a_weighted=weighted
+            )
+            self.columns[channel.name] = column
+            self.units[channel.name] = channel.unit
+            if channel.name not in self.publishers_:
+                self.publishers_[channel.name] = self.create_publisher(
+                    JointState, f'band_rms/{channel.name}', qos.STREAM
+                )
+        self.get_logger().info(
+            f'analysing {list(self.trackers)} at {fs:g} Hz, frame {frame} / hop {hop} samples'
+        )
+
+    def _on_gap(self, missing: int) -> None:
+        self.report_error(f'gap of {missing} samples in daq/frames; framing restarts')
+        for tracker in self.trackers.values():
+            tracker.skip(missing)
+
+    def _on_block(self, index: int, block: NDArray[np.float32]) -> None:
+        for name, tracker in self.trackers.items():
+            try:
+                results = tracker.update(block[:, self.columns[name] : self.columns[name] + 1])
+            except SignalError as exc:
+                self.report_error(f'{name}: {exc}')
+                continue
+            for levels in results:
+                self._publish(name, levels)
+
+    def _publish(self, channel: str, levels: BandLevels) -> None:
+        tracker = self.trackers[channel]
+        msg = JointState()
+        msg.header.stamp = ns_to_stamp(self.input.index_to_ns(levels.start_index))
+        msg.header.frame_id = channel
+        msg.name = value_names(self.bands, self.units[channel], tracker.a_weighted)
+        msg.position = [float(v[0]) for v in levels.values.values()]
+        self.publishers_[channel].publish(msg)
+        self.frames_published += 1
+
+    def node_status(self) -> tuple[str, str, dict[str, Any]]:
+        level, message, values = super().node_status()
+        if self.input.info is None:
+            return 'STALE', 'waiting for daq/info', values
+        values.update(blocks=self.input.blocks, gaps=self.input.gaps, frames=self.frames_published)
+        return level, message, values
+
+
+def main(args: list[str] | None = None) -> int:
+    """Run the band_rms node (console script)."""
+    return run_node(BandRmsNode, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

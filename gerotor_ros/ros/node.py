@@ -1,0 +1,128 @@
+"""Common node scaffolding: parameters from a spec, a heartbeat on /diagnostics, main()."""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+
+from gerotor_ros.core.errors import GerotorError, ParameterError
+from gerotor_ros.core.params import ParamSet
+from gerotor_ros.ros import qos
+from gerotor_ros.ros.params import declare_params
+
+LEVELS = {
+    'OK': DiagnosticStatus.OK,
+    'WARN': DiagnosticStatus.WARN,
+    'ERROR': DiagnosticStatus.ERROR,
+    'STALE': DiagnosticStatus.STALE,
+}
+
+
+def key_values(values: dict[str, Any]) -> list[KeyValue]:
+    """Return ``values`` as KeyValue pairs (floats with 6 significant digits)."""
+    out = []
+    for key, value in values.items():
+        text = f'{value:.6g}' if isinstance(value, float) else str(value)
+        out.append(KeyValue(key=key, value=text))
+    return out
+
+
+class GerotorNode(Node):
+    """Base of every gerotor node.
+
+    Declares the node's :class:`ParamSet` (``self.params`` holds the validated values),
+    and publishes a ``gerotor/<node>`` status on ``/diagnostics`` about once a second from
+    :meth:`node_status`. Subclasses count dropped input in ``self.errors`` and report the
+    last problem with :meth:`report_error`.
+    """
+
+    SPECS: ParamSet = ParamSet([])
+
+    def __init__(self, name: str, **kwargs: Any) -> None:
+        super().__init__(name, namespace=kwargs.pop('namespace', None) or '/gerotor', **kwargs)
+        self.params: dict[str, Any] = declare_params(self, self.SPECS, self.on_params_changed)
+        self.errors = 0
+        self.last_error = ''
+        self._diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', qos.EVENTS)
+        self._heartbeat = self.create_timer(1.0, self._publish_heartbeat)
+
+    def on_params_changed(self, changed: dict[str, Any]) -> None:
+        """Apply changed run-time parameters; the default stores them."""
+        self.params.update(changed)
+
+    def report_error(self, what: str) -> None:
+        """Count and log (throttled) one dropped input; the node keeps running."""
+        self.errors += 1
+        self.last_error = what
+        self.get_logger().warning(what, throttle_duration_sec=5.0)
+
+    def node_status(self) -> tuple[str, str, dict[str, Any]]:
+        """Return ``(level, message, values)`` of this node for /diagnostics."""
+        if self.errors:
+            return (
+                'WARN',
+                f'{self.errors} inputs dropped; last: {self.last_error}',
+                {'dropped_inputs': self.errors},
+            )
+        return 'OK', 'running', {}
+
+    def extra_statuses(self) -> list[DiagnosticStatus]:
+        """Return further statuses to publish with the heartbeat (sensors, alarms)."""
+        return []
+
+    def publish_statuses(self, statuses: Sequence[DiagnosticStatus]) -> None:
+        """Publish ``statuses`` on /diagnostics stamped with the node clock."""
+        array = DiagnosticArray()
+        array.header.stamp = self.get_clock().now().to_msg()
+        array.status = list(statuses)
+        self._diagnostics_pub.publish(array)
+
+    def status(
+        self, name: str, level: str, message: str, values: dict[str, Any]
+    ) -> DiagnosticStatus:
+        """Build one DiagnosticStatus with this node's hardware id."""
+        return DiagnosticStatus(
+            level=LEVELS[level],
+            name=name,
+            message=message,
+            hardware_id=self.get_fully_qualified_name(),
+            values=key_values(values),
+        )
+
+    def _publish_heartbeat(self) -> None:
+        level, message, values = self.node_status()
+        statuses = [self.status(f'gerotor/{self.get_name()}', level, message, values)]
+        self.publish_statuses(statuses + self.extra_statuses())
+
+
+def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> int:
+    """Initialise ROS, build the node, spin until Ctrl-C or SIGTERM; return an exit code.
+
+    A bad parameter or any core error during construction is printed as one line on stderr
+    (exit code 2) instead of a traceback.
+    """
+    rclpy.init(args=list(args) if args is not None else None)
+    node = None
+    try:
+        try:
+            node = factory()
+        except (ParameterError, GerotorError) as exc:
+            print(f'error: {exc}', file=sys.stderr)
+            return 2
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()
+    return 0

@@ -1,0 +1,101 @@
+"""Declare a :class:`~gerotor_ros.core.params.ParamSet` as ROS parameters with descriptors."""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Callable
+from typing import Any
+
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    ParameterType,
+    SetParametersResult,
+)
+from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+from gerotor_ros.core.errors import ParameterError
+from gerotor_ros.core.params import ParamSet, ParamSpec
+
+_ROS_TYPES = {
+    'bool': ParameterType.PARAMETER_BOOL,
+    'int': ParameterType.PARAMETER_INTEGER,
+    'float': ParameterType.PARAMETER_DOUBLE,
+    'string': ParameterType.PARAMETER_STRING,
+    'bool[]': ParameterType.PARAMETER_BOOL_ARRAY,
+    'int[]': ParameterType.PARAMETER_INTEGER_ARRAY,
+    'float[]': ParameterType.PARAMETER_DOUBLE_ARRAY,
+    'string[]': ParameterType.PARAMETER_STRING_ARRAY,
+}
+_INT_LIMIT = 2**63 - 1
+
+
+def descriptor(spec: ParamSpec) -> ParameterDescriptor:
+    """Return the ROS descriptor of ``spec``: type, description with unit, range, read-only."""
+    unit = f' [{spec.unit}]' if spec.unit else ''
+    desc = ParameterDescriptor(
+        name=spec.name,
+        type=_ROS_TYPES[spec.type_name],
+        description=f'{spec.description}{unit}',
+        read_only=spec.read_only,
+    )
+    if spec.choices:
+        desc.additional_constraints = spec.range_text
+    has_range = spec.min_value is not None or spec.max_value is not None
+    if has_range and spec.element_type is float:
+        lo = -sys.float_info.max if spec.min_value is None else float(spec.min_value)
+        hi = sys.float_info.max if spec.max_value is None else float(spec.max_value)
+        desc.floating_point_range = [FloatingPointRange(from_value=lo, to_value=hi, step=0.0)]
+    elif has_range and spec.element_type is int:
+        lo_i = -_INT_LIMIT if spec.min_value is None else int(spec.min_value)
+        hi_i = _INT_LIMIT if spec.max_value is None else int(spec.max_value)
+        desc.integer_range = [IntegerRange(from_value=lo_i, to_value=hi_i, step=1)]
+    return desc
+
+
+def declare_params(
+    node: Node,
+    specs: ParamSet,
+    on_change: Callable[[dict[str, Any]], None] | None = None,
+) -> dict[str, Any]:
+    """Declare every spec on ``node`` and return the validated values.
+
+    Overrides (``--ros-args -p`` or ``--params-file``) are checked against the spec first,
+    so a wrong value fails with a message naming the parameter, the value and the range.
+    Later ``set_parameters`` calls are validated the same way; accepted changes of
+    non-read-only parameters are passed to ``on_change``.
+
+    Raises
+    ------
+    ParameterError
+        If an override is of the wrong type, out of range or not a known choice.
+    """
+    overrides = getattr(node, '_parameter_overrides', {})
+    for spec in specs:
+        if spec.name in overrides:
+            spec.validate(overrides[spec.name].value)
+        try:
+            node.declare_parameter(spec.name, spec.default, descriptor(spec))
+        except (InvalidParameterValueException, InvalidParameterTypeException) as exc:
+            raise ParameterError(f'parameter {spec.name!r}: {exc}') from None
+    values = {s.name: node.get_parameter(s.name).value for s in specs}
+    values = specs.validate(values)
+
+    def check(parameters: list[Parameter[Any]]) -> SetParametersResult:
+        changed = {}
+        for parameter in parameters:
+            if parameter.name not in specs.names():
+                continue
+            try:
+                changed[parameter.name] = specs[parameter.name].validate(parameter.value)
+            except ParameterError as exc:
+                return SetParametersResult(successful=False, reason=str(exc))
+        if changed and on_change is not None:
+            on_change(changed)
+        return SetParametersResult(successful=True)
+
+    node.add_on_set_parameters_callback(check)
+    return values

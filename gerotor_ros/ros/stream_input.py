@@ -1,0 +1,100 @@
+"""Subscribe to ``daq/info`` + ``daq/frames`` and hand checked blocks to a callback."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+from numpy.typing import NDArray
+from sensor_msgs.msg import PointCloud2
+from std_msgs.msg import String
+
+from gerotor_ros.core.errors import SignalError
+from gerotor_ros.core.stream import StreamInfo
+from gerotor_ros.ros import qos
+from gerotor_ros.ros.frames import frames_array, stamp_to_ns
+from gerotor_ros.ros.node import GerotorNode
+
+BlockCallback = Callable[[int, NDArray[np.float32]], None]
+"""Called with (stream index of the block's first sample, block of shape (n, channels))."""
+
+
+class StreamInput:
+    """Follow a DAQ stream: wait for ``daq/info``, then map each block to a stream index.
+
+    The stream index of a block comes from its header stamp (``round((t - t0) * fs)``), so a
+    lost or late block shows up as a gap, reported through ``on_gap(missing_samples)``. Blocks
+    with NaN/inf, a wrong layout or channel set are reported on the node and dropped.
+    """
+
+    def __init__(
+        self,
+        node: GerotorNode,
+        on_info: Callable[[StreamInfo], None],
+        on_block: BlockCallback,
+        on_gap: Callable[[int], None],
+    ) -> None:
+        self._node = node
+        self._on_info = on_info
+        self._on_block = on_block
+        self._on_gap = on_gap
+        self.info: StreamInfo | None = None
+        self._t0_ns: int | None = None
+        self._next_index = 0
+        self.blocks = 0
+        self.gaps = 0
+        self.last_stamp_ns: int | None = None
+        node.create_subscription(String, 'daq/info', self._info_cb, qos.LATCHED)
+        node.create_subscription(PointCloud2, 'daq/frames', self._frames_cb, qos.STREAM)
+
+    def _info_cb(self, msg: String) -> None:
+        try:
+            info = StreamInfo.from_json(msg.data)
+        except SignalError as exc:
+            self._node.report_error(f'ignoring daq/info: {exc}')
+            return
+        self.info = info
+        self._t0_ns = None
+        self._next_index = 0
+        self._on_info(info)
+
+    def _frames_cb(self, msg: PointCloud2) -> None:
+        info = self.info
+        if info is None:
+            self._node.report_error('daq/frames received before daq/info; block dropped')
+            return
+        try:
+            names, block = frames_array(msg)
+            if names != info.channel_names:
+                raise SignalError(
+                    f'block channels {names} differ from daq/info {info.channel_names}'
+                )
+            if not np.all(np.isfinite(block)):
+                raise SignalError(
+                    f'block at {msg.header.stamp.sec}.{msg.header.stamp.nanosec:09d} s holds '
+                    f'{int(np.count_nonzero(~np.isfinite(block)))} NaN/inf samples'
+                )
+        except SignalError as exc:
+            self._node.report_error(f'dropped block: {exc}')
+            return
+        stamp_ns = stamp_to_ns(msg.header.stamp)
+        if self._t0_ns is None:
+            self._t0_ns = stamp_ns
+        index = round((stamp_ns - self._t0_ns) * info.sample_rate_hz * 1e-9)
+        if index < self._next_index:
+            self._node.report_error(
+                f'block stamp goes back {self._next_index - index} samples; block dropped'
+            )
+            return
+        if index > self._next_index:
+            self.gaps += 1
+            self._on_gap(index - self._next_index)
+        self._next_index = index + block.shape[0]
+        self.blocks += 1
+        self.last_stamp_ns = stamp_ns
+        self._on_block(index, block)
+
+    def index_to_ns(self, index: int) -> int:
+        """Return the stamp (ns) of stream sample ``index``."""
+        assert self.info is not None and self._t0_ns is not None
+        return self._t0_ns + round(index * 1e9 / self.info.sample_rate_hz)

@@ -1,0 +1,35 @@
+"""ament_python build of gerotor_ros (also installable with pip into a virtual environment)."""
+
+from glob import glob
+
+from setuptools import find_packages, setup
+
+PACKAGE = 'gerotor_ros'
+# One console script per node (gerotor_ros/nodes/<name>.py exposes main()).
+NODES = ['band_rms']
+
+setup(
+    name=PACKAGE,
+    version='0.1.0',
+    packages=find_packages(exclude=['test', 'test.*', 'bench', 'bench.*']),
+    package_data={PACKAGE: ['py.typed', 'ros/*.xml']},
+    data_files=[
+        ('share/ament_index/resource_index/packages', [f'resource/{PACKAGE}']),
+        (f'share/{PACKAGE}', ['package.xml']),
+        (f'share/{PACKAGE}/config', sorted(glob('config/*.yaml'))),
+        (f'share/{PACKAGE}/launch', sorted(glob('launch/*.launch.py'))),
+    ],
+    # Dependencies are installed from requirements.txt (pins) or by rosdep (package.xml);
+    # listing ROS wheels here would make pip replace a real ROS install's rclpy.
+    install_requires=[],
+    zip_safe=True,
+    maintainer='gerotor_ros developers',
+    maintainer_email='gerotor-ros@example.com',
+    description='Condition monitoring of gerotor pumps driven through an idle gear set.',
+    license='Apache-2.0',
+    python_requires='>=3.10',
+    entry_points={
+        'console_scripts': [f'{node} = {PACKAGE}.nodes.{node}:main' for node in NODES]
+        + [f'gerotor = {PACKAGE}.cli:main'],
+    },
+)

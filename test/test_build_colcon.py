@@ -1,0 +1,68 @@
+"""The package builds the ROS way: colcon build, then run an installed executable."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+from conftest import BIN, REPO, NodeProcess
+
+SOURCES = ['package.xml', 'setup.py', 'setup.cfg', 'resource', 'config', 'launch', 'gerotor_ros']
+
+
+def test_colcon_build_installs_a_runnable_node(tmp_path, ros_env, ros_client):
+    src = tmp_path / 'ws' / 'src' / 'gerotor_ros'
+    src.mkdir(parents=True)
+    for name in SOURCES:
+        path = REPO / name
+        if path.is_dir():
+            shutil.copytree(path, src / name, ignore=shutil.ignore_patterns('__pycache__'))
+        else:
+            shutil.copy2(path, src / name)
+    ws = tmp_path / 'ws'
+    build = subprocess.run(
+        [str(BIN / 'colcon'), 'build', '--event-handlers', 'console_direct-'],
+        cwd=ws,
+        capture_output=True,
+        text=True,
+        env=ros_env,
+    )
+    assert build.returncode == 0, build.stdout + build.stderr
+    install = ws / 'install' / 'gerotor_ros'
+    executable = install / 'lib' / 'gerotor_ros' / 'band_rms'
+    assert executable.exists()
+    assert (install / 'share' / 'gerotor_ros' / 'config' / 'band_rms.yaml').exists()
+    assert (
+        install / 'share' / 'ament_index' / 'resource_index' / 'packages' / 'gerotor_ros'
+    ).exists()
+
+    # What `source install/setup.bash` would set: the install tree first.
+    site = next((install / 'lib').glob('python3*/site-packages'))
+    env = dict(ros_env)
+    env['PYTHONPATH'] = os.pathsep.join([str(site), env.get('PYTHONPATH', '')])
+    env['AMENT_PREFIX_PATH'] = os.pathsep.join([str(install), sys.prefix])
+    where = subprocess.run(
+        [sys.executable, '-c', 'import gerotor_ros; print(gerotor_ros.__file__)'],
+        capture_output=True, text=True, env=env, check=True, cwd=tmp_path,
+    ).stdout  # fmt: skip
+    assert where.startswith(str(site))
+    from ament_index_python.packages import get_package_share_directory
+
+    node = NodeProcess(
+        'colcon-band_rms',
+        [str(executable), '--ros-args', '--params-file',
+         str(install / 'share' / 'gerotor_ros' / 'config' / 'band_rms.yaml')],
+        env,
+        tmp_path,
+        cwd=tmp_path,
+    )  # fmt: skip
+    try:
+        seen = ros_client.spin_until(lambda: '/gerotor/band_rms' in ros_client.node_names())
+        assert seen, node.stderr
+        node.assert_alive()
+    finally:
+        assert node.stop() == 0, node.stderr
+    assert Path(get_package_share_directory('ament_index_python')).exists()

@@ -1,0 +1,92 @@
+"""Parameter specs: validation messages, YAML files in config/ in sync with the specs."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+import yaml
+
+from gerotor_ros.cli import NODE_MODULES, node_specs
+from gerotor_ros.core.errors import ParameterError
+from gerotor_ros.core.params import ParamSet, ParamSpec, load_params_file
+
+CONFIG = Path(__file__).resolve().parents[1] / 'config'
+
+SPECS = ParamSet(
+    [
+        ParamSpec('half_backlash_m', 0.25e-3, 'm', 'Half backlash', 0.0, 1e-3),
+        ParamSpec('teeth', 36, '', 'Teeth', 6, 200),
+        ParamSpec('mode', 'kinematic', '', 'Drive', choices=('kinematic', 'motor')),
+        ParamSpec('bands_hz', [1.0, 2.0], 'Hz', 'Bands', 0.0, None),
+        ParamSpec('latch', False, '', 'Latch alarms'),
+    ]
+)
+
+
+def test_out_of_range_value_is_rejected_naming_parameter_value_and_range():
+    with pytest.raises(ParameterError) as err:
+        SPECS.validate({'half_backlash_m': -1e-4})
+    assert str(err.value) == (
+        "parameter 'half_backlash_m': value -0.0001 m is outside the allowed range [0, 0.001] m"
+    )
+
+
+@pytest.mark.parametrize(
+    ('values', 'message'),
+    [
+        ({'teeth': 3}, "'teeth': value 3 is outside the allowed range [6, 200]"),
+        ({'teeth': 36.0}, "'teeth': expected int, got 36.0"),
+        ({'mode': 'turbo'}, "value 'turbo' is not one of 'kinematic', 'motor'"),
+        ({'bands_hz': [1.0, -2.0]}, 'value -2.0 Hz is outside the allowed range [0, inf] Hz'),
+        ({'latch': 1}, "'latch': expected true/false, got 1"),
+        ({'half_backlash_m': float('nan')}, 'is not finite'),
+        ({'speed': 1.0}, 'unknown parameter(s) speed'),
+    ],
+)
+def test_wrong_values_are_rejected_clearly(values, message):
+    with pytest.raises(ParameterError, match='.*') as err:
+        SPECS.validate(values)
+    assert message in str(err.value)
+
+
+def test_integer_is_accepted_for_a_float_parameter_and_converted():
+    assert SPECS.validate({'half_backlash_m': 0})['half_backlash_m'] == 0.0
+    assert isinstance(SPECS.validate({'half_backlash_m': 0})['half_backlash_m'], float)
+
+
+def test_a_default_outside_its_own_range_is_a_programming_error():
+    with pytest.raises(ParameterError, match='outside the allowed range'):
+        ParamSet([ParamSpec('x', 5.0, '', 'x', 0.0, 1.0)])
+
+
+def test_params_file_sections_match_by_node_name_and_wildcard(tmp_path):
+    path = tmp_path / 'p.yaml'
+    path.write_text(
+        '/**:\n  ros__parameters:\n    teeth: 30\n'
+        '/gerotor/model:\n  ros__parameters:\n    mode: motor\n'
+        'other:\n  ros__parameters:\n    teeth: 99\n'
+    )
+    assert load_params_file(path, 'model') == {'teeth': 30, 'mode': 'motor'}
+
+
+@pytest.mark.parametrize('node', sorted(NODE_MODULES))
+def test_config_yaml_lists_exactly_the_spec_parameters_with_valid_values(node):
+    path = CONFIG / f'{node}.yaml'
+    specs = node_specs(node)
+    document = yaml.safe_load(path.read_text())
+    assert list(document) == [node], f'{path} must hold one section named {node}'
+    values = document[node]['ros__parameters']
+    assert list(values) == specs.names(), f'{path} and the spec of {node} differ'
+    specs.validate(values, complete=True)
+    # The shipped file documents the defaults; scenario files elsewhere override them.
+    assert specs.validate(values) == specs.defaults()
+
+
+def test_every_yaml_in_config_names_known_nodes_and_validates():
+    for path in sorted(CONFIG.glob('*.yaml')):
+        document = yaml.safe_load(path.read_text())
+        for section in document:
+            node = str(section).rstrip('/').split('/')[-1]
+            assert node in NODE_MODULES, f'{path}: unknown node {section!r}'
+            node_specs(node).validate(load_params_file(path, node))
