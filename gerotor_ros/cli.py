@@ -6,6 +6,10 @@ import argparse
 import importlib
 import sys
 from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import yaml
 
 from gerotor_ros.core.errors import GerotorError
 from gerotor_ros.core.params import ParamSet, load_params_file
@@ -32,6 +36,81 @@ def _cmd_params(args: argparse.Namespace) -> int:
     return 0
 
 
+def _model_params(args: argparse.Namespace) -> Any:
+    from gerotor_ros.core.model_params import ModelParams
+
+    values: dict[str, Any] = {}
+    if args.params:
+        values.update(load_params_file(args.params, 'model'))
+    for item in args.set or []:
+        name, _, text = item.partition('=')
+        if not _:
+            raise GerotorError(f'--set expects NAME=VALUE, got {item!r}')
+        values[name] = yaml.safe_load(text)
+    if args.fluctuation_factor is not None:
+        values['fluctuation_factor'] = args.fluctuation_factor
+    if args.half_backlash_mm is not None:
+        values['half_backlash_12_m'] = values['half_backlash_23_m'] = args.half_backlash_mm * 1e-3
+    return ModelParams.from_mapping(values)
+
+
+def _protocol(args: argparse.Namespace) -> Any:
+    from gerotor_ros.core.analysis import Protocol
+
+    return Protocol(
+        mesh_periods=args.mesh_periods,
+        discard_periods=args.discard_periods,
+        sample_rate_hz=args.sample_rate_hz,
+        substeps=args.substeps,
+        band_high_hz=0.45 * args.sample_rate_hz,
+        sidebands=args.sidebands,
+    )
+
+
+def _cmd_model_run(args: argparse.Namespace) -> int:
+    from gerotor_ros.study import run_point
+
+    path = run_point(_model_params(args), args.speed_rpm, _protocol(args), Path(args.out))
+    print(f'wrote {path} (+ run.csv, spectra.csv, run.png)')
+    return 0
+
+
+def _cmd_model_sweep(args: argparse.Namespace) -> int:
+    from gerotor_ros.study import write_sweep
+
+    path = write_sweep(
+        args.kind,
+        _model_params(args),
+        _protocol(args),
+        Path(args.out),
+        jobs=args.jobs,
+        quick=args.quick,
+    )
+    print(f'wrote {path} (+ sweep.csv, sweep.png)')
+    return 0
+
+
+def _model_options(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument('--out', required=True, help='output directory')
+    parser.add_argument('--params', metavar='YAML', help='model parameters (section "model")')
+    parser.add_argument(
+        '--set', action='append', metavar='NAME=VALUE', help='override one model parameter'
+    )
+    parser.add_argument(
+        '--fluctuation-factor', type=float, help='dynamic fluctuation factor lambda'
+    )
+    parser.add_argument('--half-backlash-mm', type=float, help='half backlash of both meshes (mm)')
+    parser.add_argument(
+        '--mesh-periods', type=int, default=500, help='simulated mesh periods (500)'
+    )
+    parser.add_argument(
+        '--discard-periods', type=int, default=300, help='discarded transient (300)'
+    )
+    parser.add_argument('--sample-rate-hz', type=float, default=51200.0, help='output rate (Hz)')
+    parser.add_argument('--substeps', type=int, default=4, help='RK4 steps per output sample')
+    parser.add_argument('--sidebands', type=int, default=0, help='pump sidebands included in rms0')
+
+
 def build_parser() -> argparse.ArgumentParser:
     """Return the argument parser of ``gerotor``."""
     parser = argparse.ArgumentParser(prog='gerotor', description=__doc__)
@@ -40,6 +119,19 @@ def build_parser() -> argparse.ArgumentParser:
     params.add_argument('node', choices=sorted(NODE_MODULES))
     params.add_argument('--check', metavar='YAML', help='validate a --params-file for the node')
     params.set_defaults(func=_cmd_params)
+
+    model = sub.add_parser('model', help='dynamic model of the idle gear set (no ROS)')
+    model_sub = model.add_subparsers(dest='model_command', required=True)
+    run = model_sub.add_parser('run', help='one operating point: run.json, CSV, figures')
+    run.add_argument('--speed-rpm', type=float, default=700.0, help='input speed (rpm)')
+    _model_options(run)
+    run.set_defaults(func=_cmd_model_run)
+    sweep = model_sub.add_parser('sweep', help='speed, fluctuation or backlash sweep')
+    sweep.add_argument('--kind', required=True, choices=['speed', 'fluctuation', 'backlash'])
+    sweep.add_argument('--jobs', type=int, default=2, help='worker processes (2)')
+    sweep.add_argument('--quick', action='store_true', help='thinned grid for a smoke run')
+    _model_options(sweep)
+    sweep.set_defaults(func=_cmd_model_sweep)
     return parser
 
 
