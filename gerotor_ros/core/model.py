@@ -514,7 +514,8 @@ def _run_kernel(
     r3 = P[_r3]
     b12 = P[_b12]
     b23 = P[_b23]
-    _rhs(start_index / fs, y, P, T, k1, aux)
+    # Same time expression as inside the loop, so a chunk boundary changes no bit.
+    _rhs((start_index * n_sub) * h, y, P, T, k1, aux)
     s12 = _contact(aux[0], b12)
     s23 = _contact(aux[1], b23)
     d12_old = aux[0]
@@ -547,11 +548,12 @@ def _run_kernel(
             if s12 == 0.0 and n12 != 0.0:
                 span = abs(aux[0]) - abs(d12_old)
                 frac = (b12 - abs(d12_old)) / span if span > 0.0 else 1.0
-                imp12 = dd12_old + frac * (aux[2] - dd12_old)
+                # Signed by the flank hit; interpolation can flip a grazing (~0) velocity.
+                imp12 = n12 * abs(dd12_old + frac * (aux[2] - dd12_old))
             if s23 == 0.0 and n23 != 0.0:
                 span = abs(aux[1]) - abs(d23_old)
                 frac = (b23 - abs(d23_old)) / span if span > 0.0 else 1.0
-                imp23 = dd23_old + frac * (aux[3] - dd23_old)
+                imp23 = n23 * abs(dd23_old + frac * (aux[3] - dd23_old))
             s12 = n12
             s23 = n23
             d12_old = aux[0]
