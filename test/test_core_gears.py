@@ -108,8 +108,10 @@ def test_rectangular_wave_series_matches_the_closed_form():
 def test_iso_1328_grade_7_tolerances_of_the_study_gears():
     # model_spec 3.5 table (um) for m = 2, b = 12.
     expected = {
-        72: dict(f_pt=11.2, F_p=36.4, F_alpha=14.2, f_f_alpha=11.0, f_H_alpha=9.0, F_beta=14.5, f_i_prime=23.8, F_r=29.1),
-        48: dict(f_pt=10.9, F_p=32.5, F_alpha=13.5, f_f_alpha=10.4, f_H_alpha=8.6, F_beta=14.2, f_i_prime=23.1, F_r=26.0),
+        72: dict(f_pt=11.2, F_p=36.4, F_alpha=14.2, f_f_alpha=11.0, f_H_alpha=9.0,
+                 F_beta=14.5, f_i_prime=23.8, F_r=29.1),
+        48: dict(f_pt=10.9, F_p=32.5, F_alpha=13.5, f_f_alpha=10.4, f_H_alpha=8.6,
+                 F_beta=14.2, f_i_prime=23.1, F_r=26.0),
     }  # fmt: skip
     for d, values in expected.items():
         got = iso1328_tolerances_um(d, 2, 12, 7)
