@@ -1,0 +1,1 @@
+"""Bag writing and reading through rosbags, offline replay and model comparison (issue 7)."""
