@@ -6,6 +6,7 @@ analyse the last 200 (the first 300 are discarded as transient).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -247,7 +248,7 @@ def _sweep_task(task: tuple[ModelParams, float, Protocol]) -> dict[str, Any]:
     params, speed, protocol = task
     # Lambda and backlash do not change the derived gear train: share the worker's copy.
     assert _WORKER_TRAIN is not None
-    train = GearTrain(**{**_WORKER_TRAIN.__dict__, 'params': params})
+    train = dataclasses.replace(_WORKER_TRAIN, params=params)
     return analyse_operating_point(params, speed, protocol, train).summary
 
 

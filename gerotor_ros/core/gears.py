@@ -251,8 +251,6 @@ def tooth_compliance(gear: Gear, roll: FloatArray, material: Material) -> ToothC
     alpha1 = roll - alpha2
     y_c = rb * ((alpha1 + alpha2) * np.sin(alpha1) + np.cos(alpha1))
     h_c = rb * ((alpha1 + alpha2) * np.cos(alpha1) - np.sin(alpha1))
-    area = 2 * width * h
-    inertia = (2.0 / 3.0) * width * h**3
     bending = np.empty(roll.size)
     shear = np.empty(roll.size)
     axial = np.empty(roll.size)
@@ -266,7 +264,6 @@ def tooth_compliance(gear: Gear, roll: FloatArray, material: Material) -> ToothC
         bending[i] = np.trapezoid(moment**2 / (e * ii), yi)
         shear[i] = np.trapezoid(1.2 * c1**2 / (g * ai), yi)
         axial[i] = np.trapezoid(s1**2 / (e * ai), yi)
-    del area, inertia
     # Fillet foundation (Sainsot et al. 2004).
     a0 = gear.pressure_angle_rad
     theta_f = (

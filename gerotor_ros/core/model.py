@@ -195,12 +195,10 @@ class GearTrain:
 
 def _stiffness_table(curve: StiffnessCurve, params: ModelParams) -> FloatArray:
     tau = np.arange(TABLE_POINTS) / TABLE_POINTS
-    if params.stiffness_model == 'table':
-        # Periodic linear interpolation of the PE curve itself (no truncation).
+    if params.stiffness_model in ('table', 'rectangular'):
+        # Periodic linear interpolation of the curve itself (no truncation).
         return np.interp(tau, curve.tau, curve.stiffness_n_m, period=1.0)
     series = fourier_series(curve, min(params.stiffness_harmonics, curve.tau.size // 2))
-    if params.stiffness_model == 'rectangular':
-        return np.interp(tau, curve.tau, curve.stiffness_n_m, period=1.0)
     return series.evaluate(tau, lanczos=params.lanczos_sigma)
 
 
@@ -491,6 +489,19 @@ def _contact(d: float, b: float) -> float:
     return 0.0
 
 
+@numba.njit(cache=True, error_model='numpy', inline='always')
+def _impact_velocity(
+    side: float, b: float, d_old: float, d_new: float, v_old: float, v_new: float
+) -> float:
+    """Return the mesh velocity where |delta| crossed b inside a step (linear interpolation).
+
+    Signed by the flank hit (``side``): interpolation can flip a grazing (~0) velocity.
+    """
+    span = abs(d_new) - abs(d_old)
+    frac = (b - abs(d_old)) / span if span > 0.0 else 1.0
+    return side * abs(v_old + frac * (v_new - v_old))
+
+
 @numba.njit(cache=True, error_model='numpy')
 def _run_kernel(
     y: FloatArray,
@@ -546,14 +557,9 @@ def _run_kernel(
             n12 = _contact(aux[0], b12)
             n23 = _contact(aux[1], b23)
             if s12 == 0.0 and n12 != 0.0:
-                span = abs(aux[0]) - abs(d12_old)
-                frac = (b12 - abs(d12_old)) / span if span > 0.0 else 1.0
-                # Signed by the flank hit; interpolation can flip a grazing (~0) velocity.
-                imp12 = n12 * abs(dd12_old + frac * (aux[2] - dd12_old))
+                imp12 = _impact_velocity(n12, b12, d12_old, aux[0], dd12_old, aux[2])
             if s23 == 0.0 and n23 != 0.0:
-                span = abs(aux[1]) - abs(d23_old)
-                frac = (b23 - abs(d23_old)) / span if span > 0.0 else 1.0
-                imp23 = n23 * abs(dd23_old + frac * (aux[3] - dd23_old))
+                imp23 = _impact_velocity(n23, b23, d23_old, aux[1], dd23_old, aux[3])
             s12 = n12
             s23 = n23
             d12_old = aux[0]
@@ -605,7 +611,7 @@ def _tables(train: GearTrain) -> FloatArray:
     return np.ascontiguousarray(np.stack([train.tables[k] for k in TABLE_ROWS]), dtype=np.float64)
 
 
-def static_equilibrium(train: GearTrain, profile: SpeedProfile) -> FloatArray:
+def static_equilibrium(train: GearTrain) -> FloatArray:
     """Return the state of static equilibrium at t = 0 (model_spec 3.6).
 
     Both meshes carry W = T_d0 / r_b3 in drive-side contact (delta = b + W/k_mean + e(0)),
@@ -626,7 +632,6 @@ def static_equilibrium(train: GearTrain, profile: SpeedProfile) -> FloatArray:
     y[2] = (rb2 * y[1] - d23) / rb3
     y[3] = y[2] - p.drag_torque_nm / p.pump_shaft_stiffness_nm_rad
     y[4] = qm
-    del profile
     return y
 
 
@@ -682,7 +687,7 @@ class Simulator:
         self.train = train if train is not None else build_gear_train(params)
         self.packed = pack_parameters(self.train, profile)
         self.tables = _tables(self.train)
-        self.state = static_equilibrium(self.train, profile)
+        self.state = static_equilibrium(self.train)
         self.sample_index = 0
 
     def run(self, n_samples: int) -> SimulationResult:
