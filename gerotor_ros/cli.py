@@ -14,7 +14,10 @@ import yaml
 from gerotor_ros.core.errors import GerotorError
 from gerotor_ros.core.params import ParamSet, load_params_file
 
-NODE_MODULES = {'band_rms': 'gerotor_ros.nodes.band_rms'}
+NODE_MODULES = {
+    'band_rms': 'gerotor_ros.nodes.band_rms',
+    'sim_rig': 'gerotor_ros.nodes.sim_rig',
+}
 """Executable name to module; every module defines ``SPECS`` (its ParamSet)."""
 
 

@@ -9,7 +9,7 @@ import yaml
 
 from gerotor_ros.cli import NODE_MODULES, node_specs
 from gerotor_ros.core.errors import ParameterError
-from gerotor_ros.core.params import ParamSet, ParamSpec, load_params_file
+from gerotor_ros.core.params import ParamSet, ParamSpec, flatten_params, load_params_file
 
 CONFIG = Path(__file__).resolve().parents[1] / 'config'
 
@@ -76,7 +76,7 @@ def test_config_yaml_lists_exactly_the_spec_parameters_with_valid_values(node):
     specs = node_specs(node)
     document = yaml.safe_load(path.read_text())
     assert list(document) == [node], f'{path} must hold one section named {node}'
-    values = document[node]['ros__parameters']
+    values = flatten_params(document[node]['ros__parameters'])
     assert list(values) == specs.names(), f'{path} and the spec of {node} differ'
     specs.validate(values, complete=True)
     # The shipped file documents the defaults; scenario files elsewhere override them.
@@ -84,7 +84,7 @@ def test_config_yaml_lists_exactly_the_spec_parameters_with_valid_values(node):
 
 
 def test_every_yaml_in_config_names_known_nodes_and_validates():
-    for path in sorted(CONFIG.glob('*.yaml')):
+    for path in sorted(CONFIG.rglob('*.yaml')):
         document = yaml.safe_load(path.read_text())
         for section in document:
             node = str(section).rstrip('/').split('/')[-1]

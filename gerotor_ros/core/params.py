@@ -7,6 +7,7 @@ the tests use the same specs to load and validate ``config/*.yaml`` without ROS.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -192,6 +193,15 @@ class ParamSet:
             result[name] = self._specs[name].validate(value)
         return result
 
+    def prefixed(self, prefix: str) -> list[ParamSpec]:
+        """Return copies of the specs named ``prefix.name`` (nested ROS parameters)."""
+        return [dataclasses.replace(s, name=f'{prefix}.{s.name}') for s in self._specs.values()]
+
+    def section(self, values: Mapping[str, Any], prefix: str) -> dict[str, Any]:
+        """Return the values named ``prefix.*`` of a flat mapping, without the prefix."""
+        start = f'{prefix}.'
+        return {k[len(start) :]: v for k, v in values.items() if k.startswith(start)}
+
     def markdown_table(self) -> str:
         """Return the README table of the parameters (name, type, default, unit, range)."""
         rows = [
@@ -230,8 +240,23 @@ def load_params_file(path: str | Path, node_name: str) -> dict[str, Any]:
             continue
         if not isinstance(section, dict) or 'ros__parameters' not in section:
             raise ParameterError(f'parameter file {path}: {key!r} has no ros__parameters')
-        merged.update(section['ros__parameters'] or {})
+        merged.update(flatten_params(section['ros__parameters'] or {}))
     return merged
+
+
+def flatten_params(values: dict[str, Any], prefix: str = '') -> dict[str, Any]:
+    """Return nested YAML parameters with dotted names (``model: {x: 1}`` -> ``model.x``).
+
+    This is how rclpy names parameters that a ``--params-file`` nests.
+    """
+    flat: dict[str, Any] = {}
+    for key, value in values.items():
+        name = f'{prefix}{key}'
+        if isinstance(value, dict):
+            flat.update(flatten_params(value, f'{name}.'))
+        else:
+            flat[name] = value
+    return flat
 
 
 def _matches_node(key: str, node_name: str) -> bool:

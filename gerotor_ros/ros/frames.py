@@ -28,7 +28,7 @@ def ns_to_stamp(ns: int) -> Time:
 
 
 def frames_message(
-    samples: NDArray[np.float32], names: list[str], stamp_ns: int, frame_id: str
+    samples: NDArray[np.floating], names: list[str], stamp_ns: int, frame_id: str
 ) -> PointCloud2:
     """Build a ``daq/frames`` message from a block of shape (n, channels)."""
     block = np.ascontiguousarray(samples, dtype='<f4')

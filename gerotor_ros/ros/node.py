@@ -33,6 +33,10 @@ def key_values(values: dict[str, Any]) -> list[KeyValue]:
     return out
 
 
+class NodeFinishedError(Exception):
+    """Raised from a callback when a node has done its job (e.g. a finite simulation)."""
+
+
 class GerotorNode(Node):
     """Base of every gerotor node.
 
@@ -118,6 +122,9 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
         executor = SingleThreadedExecutor()
         executor.add_node(node)
         executor.spin()
+    except NodeFinishedError as done:
+        if node is not None:
+            node.get_logger().info(str(done))
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:

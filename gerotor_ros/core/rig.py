@@ -1,0 +1,106 @@
+"""A simulated rig: the dynamic model and the sensor chain, producing DAQ blocks on demand."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from gerotor_ros.core.errors import ParameterError
+from gerotor_ros.core.model import Simulator, SpeedProfile, build_gear_train
+from gerotor_ros.core.model_params import ModelParams
+from gerotor_ros.core.sensors import DaqBlock, SensorChain, SensorParams, channel_info
+from gerotor_ros.core.stream import ChannelInfo, StreamInfo
+
+
+class SimulatedRig:
+    """Stream DAQ blocks of a simulated pump.
+
+    Parameters
+    ----------
+    model : ModelParams
+        Gear-train model parameters.
+    sensors : SensorParams
+        Transfer path, sensors and DAQ rate.
+    profile : SpeedProfile
+        Reference input speed.
+    channels : list of str
+        DAQ channels in column order.
+    block_size : int
+        Samples per block.
+    seed : int
+        Seed of all random streams; the same seed and parameters give identical blocks.
+    """
+
+    def __init__(
+        self,
+        model: ModelParams,
+        sensors: SensorParams,
+        profile: SpeedProfile,
+        channels: list[str],
+        block_size: int,
+        seed: int,
+    ) -> None:
+        if not 16 <= block_size <= 1 << 20:
+            raise ParameterError(f'block size must be in [16, 1048576] samples, got {block_size}')
+        self.model = model
+        self.sensors = sensors
+        self.profile = profile
+        self.block_size = block_size
+        self.seed = seed
+        self.train = build_gear_train(model)
+        fs_int = sensors.sample_rate_hz * sensors.oversample
+        # One RK4 step per integration-rate sample: the sensor chain sees every step.
+        self.simulator = Simulator(model, profile, fs_int, 1, self.train)
+        self.chain = SensorChain(sensors, self.train, channels, seed)
+        self.blocks = 0
+
+    @property
+    def next_index(self) -> int:
+        """Return the DAQ sample index of the next block's first sample."""
+        return self.blocks * self.block_size
+
+    def next_block(self) -> DaqBlock:
+        """Simulate and return the next block."""
+        rec = self.simulator.run(self.block_size * self.sensors.oversample)
+        self.blocks += 1
+        return self.chain.process(rec)
+
+    def stream_info(self, extra: dict[str, Any] | None = None) -> StreamInfo:
+        """Return the ``daq/info`` description (with model parameters and operating point)."""
+        channels = tuple(
+            ChannelInfo(
+                str(c['name']), str(c['unit']), c.get('sensitivity'), c.get('sensitivity_unit')
+            )  # type: ignore[arg-type]
+            for c in channel_info(self.chain.channels, self.sensors)
+        )
+        p = self.profile
+        document: dict[str, Any] = {
+            'model': self.model.as_dict(),
+            'operating_point': {
+                'input_speed_rpm': p.start_rpm,
+                'ramp_end_rpm': p.end_rpm,
+                'ramp_start_s': p.ramp_start_s,
+                'ramp_duration_s': p.ramp_duration_s,
+                'fluctuation_factor': self.model.fluctuation_factor,
+                'drag_torque_nm': self.model.drag_torque_nm,
+                'half_backlash_m': self.model.half_backlash_12_m,
+            },
+            'gear_teeth': [
+                self.model.teeth_input,
+                self.model.teeth_idler,
+                self.model.teeth_output,
+            ],
+            'rotor_lobes': self.model.rotor_lobes,
+            'tach_pulses_per_rev': 1,
+            'filter_delay_s': self.chain.delay_s,
+            'seed': self.seed,
+            'cavitation_enabled': self.sensors.cavitation_enabled,
+        }
+        document.update(extra or {})
+        return StreamInfo(self.sensors.sample_rate_hz, self.block_size, channels, 'sim', document)
+
+
+def time_of_sample(index: int | np.ndarray, fs: float) -> Any:
+    """Return the simulated time (s) of DAQ sample ``index`` (sample k is at (k + 1) / fs)."""
+    return (np.asarray(index) + 1) / fs

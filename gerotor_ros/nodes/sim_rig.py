@@ -1,0 +1,188 @@
+"""``sim_rig`` node: a simulated pump on a rig, publishing DAQ frames like a real one.
+
+Publishes ``daq/frames`` (PointCloud2), the latched ``daq/info``, ``encoder/joint_states``
+and ground truth on ``sim/truth``, paced to real time times ``rate_factor``.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import Any
+
+import numpy as np
+
+# Humble defines ClockType in rclpy.clock; later releases re-export it there.
+from rclpy.clock import Clock, ClockType  # type: ignore[attr-defined]
+from sensor_msgs.msg import JointState, PointCloud2
+from std_msgs.msg import String
+
+from gerotor_ros.core.errors import GerotorError, ParameterError
+from gerotor_ros.core.model import SpeedProfile
+from gerotor_ros.core.model_params import MODEL_SPECS, ModelParams
+from gerotor_ros.core.params import ParamSet, ParamSpec
+from gerotor_ros.core.rig import SimulatedRig
+from gerotor_ros.core.sensors import SensorParams
+from gerotor_ros.ros import qos
+from gerotor_ros.ros.frames import frames_message, info_message, ns_to_stamp
+from gerotor_ros.ros.node import GerotorNode, NodeFinishedError, run_node
+
+TRUTH_CHANNELS = ['dte12_m', 'dte23_m', 'contact12', 'contact23', 'a12_m_s2', 'omega1_rad_s']
+
+SPECS = ParamSet(
+    [
+        ParamSpec('sample_rate_hz', 51200.0, 'Hz', 'DAQ sample rate: 25600, 51200 or 102400', 25600.0, 102400.0),
+        ParamSpec('block_size', 1024, 'samples', 'Samples per daq/frames message', 16, 65536),
+        ParamSpec('channels', ['accel_x', 'accel_y', 'mic', 'tach'], '', 'DAQ channels (accel_x, accel_y, accel_z, mic, tach)'),
+        ParamSpec('frame_id', 'pump_housing', '', 'header.frame_id of the frames'),
+        ParamSpec('rate_factor', 1.0, '', 'Speed of the simulation relative to real time', 0.01, 100.0),
+        ParamSpec('duration_s', 0.0, 's', 'Stop after this much simulated time (0 = run until stopped)', 0.0, 1e7),
+        ParamSpec('seed', 0, '', 'Seed of every random stream (same seed, same data)', 0, 2**31 - 1),
+        ParamSpec('input_speed_rpm', 700.0, 'rpm', 'Input shaft speed (start of a ramp)', 1.0, 20000.0),
+        ParamSpec('ramp_end_rpm', 0.0, 'rpm', 'Speed at the end of a ramp (0 = constant speed)', 0.0, 20000.0),
+        ParamSpec('ramp_start_s', 0.0, 's', 'Simulated time at which the ramp starts', 0.0, 1e7),
+        ParamSpec('ramp_duration_s', 10.0, 's', 'Duration of the ramp', 1e-3, 1e7),
+        ParamSpec('encoder_rate_hz', 500.0, 'Hz', 'Rate of encoder/joint_states readings', 1.0, 10000.0),
+        ParamSpec('publish_truth', True, '', 'Publish model ground truth on sim/truth'),
+        ParamSpec('accel_noise_m_s2', 5e-3, 'm/s^2', 'Accelerometer noise RMS', 0.0, 100.0),
+        ParamSpec('quantise', False, '', 'Round accelerations to a 24-bit +-10 V converter'),
+        ParamSpec('mic_gain_pa_per_m_s2', 0.0067, 'Pa/(m/s^2)', 'Sound radiated per housing acceleration', 0.0, 10.0),
+        ParamSpec('housing_mass_kg', 4.0, 'kg', 'Mass line of the housing transfer path', 0.01, 1000.0),
+        ParamSpec('tach_pulse_rev', 0.03, 'rev', 'Width of the once-per-revolution tach pulse', 0.001, 0.49),
+        ParamSpec('encoder_lines', 1024, '', 'Lines of the input-shaft encoder (x4 decoding)', 1, 1 << 20),
+        ParamSpec('cavitation_enabled', False, '', 'Add bubble-collapse bursts locked to the chamber phase'),
+        ParamSpec('cavitation_amplitude_m_s2', 10.0, 'm/s^2', 'Burst amplitude in 3-8 kHz at 700 rpm', 0.0, 1e5),
+        ParamSpec('cavitation_onset_rpm', 2500.0, 'rpm', 'Speed above which bursts grow exponentially', 0.0, 1e5),
+        ParamSpec('cavitation_scale_rpm', 300.0, 'rpm', 'e-folding speed of the burst growth', 1.0, 1e5),
+        *MODEL_SPECS.prefixed('model'),
+    ]
+)  # fmt: skip
+
+
+def build_rig(values: dict[str, Any]) -> SimulatedRig:
+    """Return the :class:`SimulatedRig` described by validated ``sim_rig`` parameter values."""
+    model = ModelParams.from_mapping(SPECS.section(values, 'model'))
+    sensors = SensorParams(
+        sample_rate_hz=values['sample_rate_hz'],
+        accel_noise_m_s2=values['accel_noise_m_s2'],
+        quantise=values['quantise'],
+        mic_gain_pa_per_m_s2=values['mic_gain_pa_per_m_s2'],
+        housing_mass_kg=values['housing_mass_kg'],
+        tach_pulse_rev=values['tach_pulse_rev'],
+        encoder_lines=values['encoder_lines'],
+        cavitation_enabled=values['cavitation_enabled'],
+        cavitation_amplitude_m_s2=values['cavitation_amplitude_m_s2'],
+        cavitation_onset_rpm=values['cavitation_onset_rpm'],
+        cavitation_scale_rpm=values['cavitation_scale_rpm'],
+    )
+    if values['ramp_end_rpm'] > 0:
+        profile = SpeedProfile(
+            values['input_speed_rpm'],
+            values['ramp_end_rpm'],
+            values['ramp_start_s'],
+            values['ramp_duration_s'],
+        )
+    else:
+        profile = SpeedProfile(values['input_speed_rpm'])
+    return SimulatedRig(
+        model, sensors, profile, list(values['channels']), values['block_size'], values['seed']
+    )
+
+
+class SimRigNode(GerotorNode):
+    """Adapter: :class:`SimulatedRig` blocks -> daq/frames, encoder and truth messages."""
+
+    SPECS = SPECS
+
+    def __init__(self) -> None:
+        super().__init__('sim_rig')
+        try:
+            self.rig = build_rig(self.params)
+        except GerotorError as exc:
+            raise ParameterError(str(exc)) from None
+        fs = self.rig.sensors.sample_rate_hz
+        self.fs = fs
+        self.block_s = self.rig.block_size / fs
+        self.info = self.rig.stream_info()
+        self.frames_pub = self.create_publisher(PointCloud2, 'daq/frames', qos.STREAM)
+        self.info_pub = self.create_publisher(String, 'daq/info', qos.LATCHED)
+        self.encoder_pub = self.create_publisher(JointState, 'encoder/joint_states', qos.STREAM)
+        self.truth_pub = self.create_publisher(PointCloud2, 'sim/truth', qos.STREAM)
+        self.info_pub.publish(info_message(self.info))
+        self.encoder_step = max(1, round(fs / self.params['encoder_rate_hz']))
+        self.t0_ns: int | None = None
+        self.max_blocks = (
+            math.ceil(self.params['duration_s'] / self.block_s) if self.params['duration_s'] else 0
+        )
+        # Pacing is wall-clock business (how fast to produce), so it runs on the steady clock;
+        # every stamp comes from the node clock at start plus the sample index.
+        self._start: float | None = None
+        period = max(self.block_s / self.params['rate_factor'] / 4, 1e-3)
+        self._timer = self.create_timer(
+            period, self._tick, clock=Clock(clock_type=ClockType.STEADY_TIME)
+        )
+        self.get_logger().info(
+            f'simulating {self.rig.profile.start_rpm:g} rpm'
+            + (f' -> {self.rig.profile.end_rpm:g} rpm' if self.rig.profile.end_rpm else '')
+            + f', {fs:g} Hz x {len(self.rig.chain.channels)} channels, blocks of {self.rig.block_size}'
+        )
+
+    def _tick(self) -> None:
+        now = time.monotonic()
+        if self._start is None:
+            self._start = now
+            self.t0_ns = self.get_clock().now().nanoseconds
+        due = int((now - self._start) * self.params['rate_factor'] / self.block_s) + 1
+        for _ in range(8):  # bounded catch-up keeps the executor responsive
+            if self.max_blocks and self.rig.blocks >= self.max_blocks:
+                raise NodeFinishedError(f'simulated {self.params["duration_s"]:g} s; stopping')
+            if self.rig.blocks >= due:
+                break
+            self._publish_block()
+
+    def _publish_block(self) -> None:
+        assert self.t0_ns is not None
+        index = self.rig.next_index
+        block = self.rig.next_block()
+        stamp_ns = self.t0_ns + round(index * 1e9 / self.fs)
+        frame_id = self.params['frame_id']
+        self.frames_pub.publish(
+            frames_message(block.samples, self.rig.chain.channels, stamp_ns, frame_id)
+        )
+        if self.params['publish_truth']:
+            truth = np.column_stack([block.truth[k] for k in TRUTH_CHANNELS])
+            self.truth_pub.publish(frames_message(truth, TRUTH_CHANNELS, stamp_ns, frame_id))
+        p = self.rig.model
+        ratios = (1.0, p.teeth_input / p.teeth_idler, p.teeth_input / p.teeth_output)
+        for k in range(-index % self.encoder_step, block.samples.shape[0], self.encoder_step):
+            msg = JointState()
+            msg.header.stamp = ns_to_stamp(self.t0_ns + round((index + k) * 1e9 / self.fs))
+            msg.header.frame_id = frame_id
+            msg.name = ['input_shaft', 'idle_shaft', 'output_shaft']
+            msg.position = [
+                float(block.truth['encoder_rad'][k]),
+                float(block.truth['theta2_rad'][k]),
+                float(block.truth['theta3_rad'][k]),
+            ]
+            omega = float(block.truth['omega1_rad_s'][k])
+            msg.velocity = [omega * r for r in ratios]
+            self.encoder_pub.publish(msg)
+
+    def node_status(self) -> tuple[str, str, dict[str, Any]]:
+        level, message, values = super().node_status()
+        t = self.rig.next_index / self.fs
+        values.update(
+            simulated_s=t,
+            blocks=self.rig.blocks,
+            input_speed_rpm=float(self.rig.profile.speed_rpm(t)),
+        )
+        return level, message, values
+
+
+def main(args: list[str] | None = None) -> int:
+    """Run the sim_rig node (console script)."""
+    return run_node(SimRigNode, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
