@@ -10,7 +10,7 @@ from gerotor_ros.core.errors import ParameterError
 from gerotor_ros.core.model import Simulator, SpeedProfile, build_gear_train
 from gerotor_ros.core.model_params import ModelParams
 from gerotor_ros.core.sensors import DaqBlock, SensorChain, SensorParams, channel_info
-from gerotor_ros.core.stream import ChannelInfo, StreamInfo
+from gerotor_ros.core.stream import StreamInfo
 
 
 class SimulatedRig:
@@ -68,12 +68,7 @@ class SimulatedRig:
 
     def stream_info(self, extra: dict[str, Any] | None = None) -> StreamInfo:
         """Return the ``daq/info`` description (with model parameters and operating point)."""
-        channels = tuple(
-            ChannelInfo(
-                str(c['name']), str(c['unit']), c.get('sensitivity'), c.get('sensitivity_unit')
-            )  # type: ignore[arg-type]
-            for c in channel_info(self.chain.channels, self.sensors)
-        )
+        channels = channel_info(self.chain.channels, self.sensors)
         p = self.profile
         document: dict[str, Any] = {
             'model': self.model.as_dict(),

@@ -25,6 +25,7 @@ from scipy import signal as sps
 
 from gerotor_ros.core.errors import ParameterError
 from gerotor_ros.core.model import GearTrain, SimulationResult
+from gerotor_ros.core.stream import ChannelInfo
 
 FloatArray = NDArray[np.float64]
 DAQ_RATES_HZ = (25600.0, 51200.0, 102400.0)
@@ -414,16 +415,14 @@ class SensorChain:
         return self._delay / self.fs
 
 
-def channel_info(channels: list[str], params: SensorParams) -> list[dict[str, object]]:
+def channel_info(channels: list[str], params: SensorParams) -> tuple[ChannelInfo, ...]:
     """Return the ``daq/info`` channel entries (name, unit, sensitivity)."""
-    out: list[dict[str, object]] = []
+    out = []
     for name in channels:
-        entry: dict[str, object] = {'name': name, 'unit': CHANNEL_UNITS[name]}
+        sens: tuple[float | None, str | None] = (None, None)
         if name.startswith('accel'):
-            entry.update(
-                sensitivity=params.sensitivity_v_per_m_s2 * 1e3, sensitivity_unit='mV/(m/s^2)'
-            )
+            sens = (params.sensitivity_v_per_m_s2 * 1e3, 'mV/(m/s^2)')
         elif name == 'mic':
-            entry.update(sensitivity=50.0, sensitivity_unit='mV/Pa')
-        out.append(entry)
-    return out
+            sens = (50.0, 'mV/Pa')
+        out.append(ChannelInfo(name, CHANNEL_UNITS[name], *sens))
+    return tuple(out)
