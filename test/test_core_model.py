@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from gerotor_ros.core.analysis import Protocol, analyse_operating_point, harmonic_amplitudes
+from gerotor_ros.core.analysis import Protocol, analyse_operating_point
 from gerotor_ros.core.errors import ParameterError
 from gerotor_ros.core.model import (
     Simulator,
@@ -16,6 +16,7 @@ from gerotor_ros.core.model import (
     reference_solution,
 )
 from gerotor_ros.core.model_params import ModelParams
+from gerotor_ros.core.signal.spectra import harmonic_amplitudes
 
 FS = 51200.0
 LINEAR = dict(stiffness_harmonics=0, ste_scale=0.0, fluctuation_factor=0.0)

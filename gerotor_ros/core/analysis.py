@@ -7,7 +7,6 @@ analyse the last 200 (the first 300 are discarded as transient).
 from __future__ import annotations
 
 import dataclasses
-import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -25,6 +24,7 @@ from gerotor_ros.core.model import (
 )
 from gerotor_ros.core.model_params import ModelParams
 from gerotor_ros.core.signal.bands import band_rms_from_power, power_spectrum
+from gerotor_ros.core.signal.spectra import harmonic_amplitudes, mesh_harmonic_rms
 
 FloatArray = NDArray[np.float64]
 HARMONICS = 10
@@ -66,32 +66,6 @@ class Protocol:
                 f'discard_periods ({self.discard_periods}) must be in '
                 f'[0, mesh_periods={self.mesh_periods})'
             )
-
-
-def harmonic_amplitudes(x: FloatArray, fs: float, f0: float, n: int) -> FloatArray:
-    """Return amplitudes of harmonics 1..n of ``f0`` by exact-frequency DFT projection.
-
-    ``x`` is trimmed to a whole number of periods of ``f0``;
-    A_k = 2 |mean(x exp(-i 2 pi k f0 t))|.
-    """
-    samples = int(math.floor(x.size * f0 / fs) * fs / f0)
-    if samples < 2:
-        raise ParameterError('record shorter than one period of the fundamental')
-    seg = x[:samples] - np.mean(x[:samples])
-    t = np.arange(samples) / fs
-    k = np.arange(1, n + 1)
-    basis = np.exp(-2j * np.pi * np.outer(k * f0, t))
-    return np.asarray(2 * np.abs(basis @ seg) / samples)
-
-
-def mesh_harmonic_rms(
-    freqs: FloatArray, power: FloatArray, f_mesh: float, half_width_hz: float, f_max: float
-) -> float:
-    """Return rms0: RMS of the bins within ``half_width_hz`` of mesh harmonics below ``f_max``."""
-    inside = np.zeros(freqs.size, dtype=bool)
-    for k in range(1, int(f_max // f_mesh) + 1):
-        inside |= np.abs(freqs - k * f_mesh) <= half_width_hz
-    return float(np.sqrt(np.sum(power[inside])))
 
 
 def impact_regime(contact_loss_ratio: float, back_contact_ratio: float) -> str:

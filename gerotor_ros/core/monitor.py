@@ -1,0 +1,344 @@
+"""The per-channel monitoring chain: order tracking, TSA per shaft, bands, envelope, indicators.
+
+One :class:`ChannelMonitor` follows one vibration or sound channel; an :class:`AngleSource`
+(tach pulses or encoder readings) shared by all channels supplies the input-shaft angle.
+Both carry their state explicitly: feeding the stream in blocks of any size gives the same
+features as one batch call.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from gerotor_ros.core.errors import SignalError
+from gerotor_ros.core.signal import indicators as ind
+from gerotor_ros.core.signal.bands import band_rms_from_power, power_spectrum
+from gerotor_ros.core.signal.order import (
+    AngleClock,
+    OrderResampler,
+    PrefilterFir,
+    TachDetector,
+    anti_alias_cutoff_hz,
+    anti_alias_fir,
+    train_shafts,
+)
+from gerotor_ros.core.signal.spectra import (
+    band_envelope_spectrum,
+    harmonic_amplitudes,
+    line_to_floor,
+    mesh_harmonic_rms,
+)
+from gerotor_ros.core.signal.tsa import SynchronousAverager, gear_signals, order_spectrum
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class MonitorConfig:
+    """Settings of the monitoring chain.
+
+    Attributes
+    ----------
+    teeth : tuple of int
+        Teeth of the input, idle and output gear.
+    rotor_lobes : int
+        Lobes of the gerotor inner rotor (on the output shaft).
+    samples_per_rev : int
+        Angle-domain samples per revolution of each shaft.
+    tsa_revs : int
+        Revolutions per TSA record.
+    tsa_mode : str
+        ``block``, ``running`` or ``exponential``.
+    min_speed_rpm : float
+        Lowest input speed the anti-alias filters are designed for.
+    frame_s : float
+        Length of the band/envelope analysis frames (s), frames do not overlap.
+    band_split_hz, band_low_hz, band_high_hz : float
+        rms1 = [low, split), rms2 = [split, high) (Hz).
+    sidebands : int
+        Pump-frequency sidebands each side of a mesh harmonic counted in rms0.
+    envelope_band_hz : tuple of float
+        Band demodulated for the cavitation envelope indicator (Hz).
+    """
+
+    teeth: tuple[int, int, int] = (36, 31, 24)
+    rotor_lobes: int = 4
+    samples_per_rev: int = 1024
+    tsa_revs: int = 16
+    tsa_mode: str = 'block'
+    min_speed_rpm: float = 600.0
+    frame_s: float = 0.32
+    band_split_hz: float = 3000.0
+    band_low_hz: float = 10.0
+    band_high_hz: float = 10000.0
+    sidebands: int = 0
+    envelope_band_hz: tuple[float, float] = (3000.0, 8000.0)
+
+    def pump_frequency_hz(self, input_speed_rpm: float) -> float:
+        """Return the chamber-passing frequency at an input speed (Hz)."""
+        z1, _, z3 = self.teeth
+        return self.rotor_lobes * input_speed_rpm / 60 * z1 / z3
+
+    def mesh_frequency_hz(self, input_speed_rpm: float) -> float:
+        """Return the mesh frequency z1 n / 60 (Hz)."""
+        return self.teeth[0] * input_speed_rpm / 60
+
+
+class AngleSource:
+    """Input-shaft angle from a tach channel or from encoder readings.
+
+    Parameters
+    ----------
+    fs : float
+        Sample rate of the DAQ stream (Hz).
+    pulses_per_rev : int
+        Tach pulses per input revolution (tach mode).
+    """
+
+    def __init__(self, fs: float, pulses_per_rev: int = 1, **tach: float) -> None:
+        self.fs = fs
+        self.ppr = pulses_per_rev
+        self.detector = TachDetector(fs, **tach)
+        self.clock = AngleClock()
+        self.pulses = 0
+        self._needed: dict[int, float] = {}
+
+    def release(self, owner: object, theta: float) -> None:
+        """Say that ``owner`` needs no knot below angle ``theta`` any more.
+
+        Knots are dropped below the smallest angle any owner (a channel monitor sharing this
+        source) still needs, so memory stays flat over a long run.
+        """
+        self._needed[id(owner)] = theta
+        self.clock.drop_before(min(self._needed.values()))
+
+    def add_tach(self, x: FloatArray) -> int:
+        """Feed tach samples; return the number of new pulses."""
+        edges = self.detector.update(x)
+        if edges.size:
+            theta = 2 * np.pi * (self.pulses + np.arange(edges.size)) / self.ppr
+            self.clock.add(edges, theta)
+            self.pulses += edges.size
+        return int(edges.size)
+
+    def add_encoder(self, t: FloatArray, theta: FloatArray) -> None:
+        """Feed encoder readings: times (s, stream clock) and unwrapped input angles (rad)."""
+        self.clock.add(t, theta)
+
+    def speed_rpm(self, t0: float, t1: float) -> float:
+        """Return the mean input speed over [t0, t1] from the knots around it (rpm), or NaN."""
+        t, theta = self.clock.t, self.clock.theta
+        if t.size < 2:
+            return math.nan
+        i0 = max(int(np.searchsorted(t, t0)) - 1, 0)
+        i1 = min(int(np.searchsorted(t, t1)), t.size - 1)
+        if i1 <= i0:
+            return math.nan
+        return float((theta[i1] - theta[i0]) / (t[i1] - t[i0]) * 60 / (2 * np.pi))
+
+
+@dataclass
+class FrameFeatures:
+    """Band levels and envelope indicator of one analysis frame of one channel."""
+
+    start_index: int
+    speed_rpm: float
+    values: dict[str, float] = field(default_factory=dict)
+
+
+@dataclass
+class TsaFeatures:
+    """One completed TSA record of one shaft."""
+
+    shaft: str
+    n_averages: int
+    speed_rpm: float
+    end_time_s: float
+    tsa: FloatArray
+    orders: FloatArray
+    values: dict[str, float] = field(default_factory=dict)
+
+
+class ChannelMonitor:
+    """Online monitoring of one channel (unit ``u``: m/s^2 or Pa).
+
+    Call :meth:`add_samples` with each block, then :meth:`tsa_records` and
+    :meth:`frames` collect what became complete. Frames need the speed; a frame for which
+    no speed is known yet is reported with NaN speed and without rms0 / envelope values.
+    """
+
+    def __init__(self, fs: float, config: MonitorConfig, angle: AngleSource) -> None:
+        self.fs = fs
+        self.config = config
+        self.angle = angle
+        self.frame_length = max(16, int(round(config.frame_s * fs)))
+        self._buffer = np.empty(0)
+        self._buffer_start = 0
+        self.shafts = train_shafts(config.teeth)
+        # One anti-alias FIR per channel, designed for the slowest shaft, feeds every resampler.
+        slowest = min(self.shafts, key=lambda s: s.ratio)
+        self._prefilter = PrefilterFir(
+            anti_alias_fir(
+                fs, anti_alias_cutoff_hz(fs, slowest, config.samples_per_rev, config.min_speed_rpm)
+            )
+        )
+        self._resamplers = [
+            OrderResampler(
+                fs, s, config.samples_per_rev, config.min_speed_rpm, self._prefilter.delay
+            )
+            for s in self.shafts
+        ]
+        self._averagers = [
+            SynchronousAverager(config.samples_per_rev, config.tsa_mode, config.tsa_revs)
+            for _ in self.shafts
+        ]
+        self._na4 = [ind.Na4() for _ in self.shafts]
+        self._pending_frames: list[tuple[int, FloatArray]] = []
+        self.index = 0
+
+    def add_samples(self, x: FloatArray) -> None:
+        """Append samples of this channel (the angle source must be fed for the same block)."""
+        x = np.asarray(x, dtype=np.float64)
+        if not np.all(np.isfinite(x)):
+            raise SignalError(f'{int(np.count_nonzero(~np.isfinite(x)))} samples are NaN or inf')
+        filtered = self._prefilter(x)
+        for resampler in self._resamplers:
+            resampler.add_samples(filtered)
+        self._buffer = np.concatenate([self._buffer, x])
+        frame = self.frame_length
+        while self._buffer.size >= frame:
+            self._pending_frames.append((self._buffer_start, self._buffer[:frame].copy()))
+            self._buffer = self._buffer[frame:]
+            self._buffer_start += frame
+        self.index += x.size
+
+    def frames(self) -> list[FrameFeatures]:
+        """Return the frames whose speed is known (or that can never get one)."""
+        out = []
+        while self._pending_frames:
+            start, data = self._pending_frames[0]
+            t0, t1 = start / self.fs, (start + data.size) / self.fs
+            clock = self.angle.clock
+            have_speed = clock.t.size >= 2 and clock.t[-1] >= t1
+            if not have_speed and self.index / self.fs - t1 < 3.0:
+                break  # wait for the pulses that cover this frame (up to 3 s)
+            self._pending_frames.pop(0)
+            out.append(
+                self._frame_features(
+                    start, data, self.angle.speed_rpm(t0, t1) if have_speed else math.nan
+                )
+            )
+        return out
+
+    def _frame_features(self, start: int, data: FloatArray, speed: float) -> FrameFeatures:
+        c = self.config
+        freqs, power = power_spectrum(data, self.fs, 'hann')
+        high = min(c.band_high_hz, self.fs / 2)
+        values = {
+            'rms': float(band_rms_from_power(freqs, power, c.band_low_hz, high)),
+            'rms1': float(band_rms_from_power(freqs, power, c.band_low_hz, c.band_split_hz)),
+            'rms2': float(band_rms_from_power(freqs, power, c.band_split_hz, high)),
+        }
+        values['kurtosis'] = ind.kurtosis(data)
+        values['crest_factor'] = ind.crest_factor(data)
+        if math.isfinite(speed) and speed > 0:
+            f_m = c.mesh_frequency_hz(speed)
+            f_p = c.pump_frequency_hz(speed)
+            values['rms0'] = mesh_harmonic_rms(
+                freqs, power, f_m, (c.sidebands + 0.5) * f_p, min(c.band_high_hz, self.fs / 2)
+            )
+            amps = harmonic_amplitudes(data, self.fs, f_m, 3)
+            values['mesh_h1'], values['mesh_h2'], values['mesh_h3'] = (float(a) for a in amps)
+            if amps[0] > 0:
+                values['hr2'], values['hr3'] = ind.harmonic_ratios(amps)
+            ef, espec = band_envelope_spectrum(data, self.fs, c.envelope_band_hz)
+            values['envelope_pump_ratio'] = line_to_floor(ef, espec, f_p)
+        return FrameFeatures(start, speed, values)
+
+    def _tsa_features(
+        self,
+        shaft: str,
+        teeth: int,
+        tsa: FloatArray,
+        n: int,
+        end_theta: float,
+        per_rev: float,
+        na4: ind.Na4,
+    ) -> TsaFeatures:
+        clock = self.angle.clock
+        end_time = float(clock.time_at(np.array([end_theta]))[0])
+        start_theta = max(end_theta - n * per_rev, clock.valid_from)
+        start_time = float(clock.time_at(np.array([start_theta]))[0])
+        speed = (end_theta - start_theta) / max(end_time - start_time, 1e-12) * 60 / (2 * np.pi)
+        sig = gear_signals(tsa, teeth, harmonics=3)
+        values = {
+            'mesh_h1': float(sig.mesh_amplitudes[0]),
+            'mesh_h2': float(sig.mesh_amplitudes[1]),
+            'mesh_h3': float(sig.mesh_amplitudes[2]),
+            'rms': float(np.std(tsa)),
+        }
+        try:
+            values['hr2'], values['hr3'] = ind.harmonic_ratios(sig.mesh_amplitudes)
+            values['fm0'] = ind.fm0(tsa, sig.mesh_amplitudes)
+            values['fm4'] = ind.fm4(sig.difference)
+            values['residual_kurtosis'] = ind.kurtosis(sig.residual)
+            values['residual_crest_factor'] = ind.crest_factor(sig.residual)
+            values['na4'] = na4.update(sig.residual)
+        except SignalError:
+            pass  # a flat record (no vibration) has no shape indicators
+        return TsaFeatures(shaft, n, speed, end_time, tsa, order_spectrum(tsa), values)
+
+    def tsa_records(self) -> list[TsaFeatures]:
+        """Return the TSA records completed so far (all shafts)."""
+        out = []
+        clock = self.angle.clock
+        lowest = math.inf
+        for shaft, resampler, averager, na4 in zip(
+            self.shafts, self._resamplers, self._averagers, self._na4
+        ):
+            numbers, revs = resampler.revolutions(clock)
+            if resampler.next_rev is not None:
+                lowest = min(lowest, resampler.next_rev * 2 * np.pi / shaft.ratio)
+            if not revs.shape[0]:
+                continue
+            teeth = dict(zip(('input', 'idle', 'output'), self.config.teeth))[shaft.name]
+            per_rev = 2 * np.pi / shaft.ratio
+            for number, rev in zip(numbers, revs):
+                # One revolution at a time, so each record knows the revolution that ended it.
+                for tsa, n in averager.add(rev[None, :]):
+                    out.append(
+                        self._tsa_features(
+                            shaft.name, teeth, tsa, n, (number + 1) * per_rev, per_rev, na4
+                        )
+                    )
+        if self._pending_frames:
+            # Frames still waiting for their speed need the knots around their start.
+            k = int(np.searchsorted(clock.t, self._pending_frames[0][0] / self.fs)) - 1
+            if clock.theta.size:
+                lowest = min(lowest, float(clock.theta[max(k, 0)]))
+        if math.isfinite(lowest):
+            self.angle.release(self, lowest)
+        return out
+
+
+FRAME_VALUES = ('rms', 'rms0', 'rms1', 'rms2', 'kurtosis', 'crest_factor', 'mesh_h1', 'mesh_h2',
+                'mesh_h3', 'hr2', 'hr3', 'envelope_pump_ratio')  # fmt: skip
+"""Names of the per-frame values (rms0 and later need the speed)."""
+
+
+def describe(features: FrameFeatures | TsaFeatures) -> dict[str, Any]:
+    """Return a JSON-ready summary of a feature record."""
+    if isinstance(features, FrameFeatures):
+        head: dict[str, Any] = {'start_index': features.start_index}
+    else:
+        head = {
+            'shaft': features.shaft,
+            'n_averages': features.n_averages,
+            'end_time_s': features.end_time_s,
+        }
+    return {**head, 'speed_rpm': features.speed_rpm, **features.values}

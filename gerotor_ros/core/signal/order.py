@@ -1,0 +1,391 @@
+"""Speed and angle: tach pulse detection, angle-time model, angle-domain resampling.
+
+Computed order tracking (Fyfe & Munck 1997, model_spec 6.1): pulse times from a Schmitt
+trigger with sub-sample interpolation, a monotone piecewise-cubic (PCHIP) model of time as a
+function of the input-shaft angle, and resampling of the (anti-alias filtered) signal at equal
+angle increments of any shaft of the train through the gear ratios.
+
+Everything here works online with explicit state; feeding a signal in blocks of any size
+gives the batch result. Times are in seconds on the stream's sample clock (sample ``i`` is
+at ``i / fs``).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy import signal as sps
+
+from gerotor_ros.core.errors import SignalError
+
+FloatArray = NDArray[np.float64]
+
+
+class TachDetector:
+    """Rising-edge detector for a sampled pulse train (Schmitt trigger).
+
+    Parameters
+    ----------
+    fs : float
+        Sample rate (Hz).
+    low_v, high_v : float
+        Hysteresis thresholds (V): an edge is a crossing of ``high_v`` after the signal was
+        below ``low_v``. The edge time is interpolated linearly at the mid threshold.
+    min_period_s : float
+        Edges closer than this to the previous one are rejected (debounce).
+    """
+
+    def __init__(
+        self, fs: float, low_v: float = 1.5, high_v: float = 3.5, min_period_s: float = 1e-3
+    ) -> None:
+        if not fs > 0:
+            raise SignalError(f'sample rate must be positive, got {fs!r} Hz')
+        if not high_v > low_v:
+            raise SignalError(
+                f'tach high threshold {high_v} V must exceed low threshold {low_v} V'
+            )
+        self.fs = float(fs)
+        self.low_v = low_v
+        self.high_v = high_v
+        self.level = 0.5 * (low_v + high_v)
+        self.min_period_s = min_period_s
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the stream: the next sample is index 0, the trigger is disarmed."""
+        self._index = 0
+        self._armed = False
+        self._last_edge = -math.inf
+        self._prev = math.nan
+
+    def update(self, x: FloatArray) -> FloatArray:
+        """Return the times (s) of rising edges completed by the samples ``x``."""
+        x = np.asarray(x, dtype=np.float64)
+        if not np.all(np.isfinite(x)):
+            raise SignalError('tach samples hold NaN/inf')
+        edges = []
+        prev = self._prev
+        base = self._index
+        # Hysteresis on state changes only: samples >= high_v are "high" events, <= low_v
+        # "low" events; runs of the same kind collapse to their first sample.
+        above = np.flatnonzero(x >= self.high_v)
+        below = np.flatnonzero(x <= self.low_v)
+        events = np.concatenate([above, below])
+        kinds = np.concatenate([np.ones(above.size, bool), np.zeros(below.size, bool)])
+        order = np.argsort(events, kind='stable')
+        events, kinds = events[order], kinds[order]
+        if events.size:
+            change = np.concatenate([[True], kinds[1:] != kinds[:-1]])
+            events, kinds = events[change], kinds[change]
+        armed = self._armed
+        for i, is_high in zip(events.tolist(), kinds.tolist()):
+            if not is_high:
+                armed = True
+                continue
+            if not armed:
+                continue
+            armed = False
+            # The crossing of the mid level: last sample below it before sample i.
+            j = i
+            while j > 0 and x[j - 1] >= self.level:
+                j -= 1
+            left = x[j - 1] if j > 0 else prev
+            right = x[j]
+            if math.isfinite(left) and right != left:
+                t = (base + j - 1 + (self.level - left) / (right - left)) / self.fs
+            else:
+                t = (base + j) / self.fs
+            if t - self._last_edge >= self.min_period_s:
+                edges.append(t)
+                self._last_edge = t
+        self._armed = armed
+        self._prev = float(x[-1]) if x.size else prev
+        self._index += x.size
+        return np.asarray(edges)
+
+
+def detect_pulses(x: FloatArray, fs: float, low_v: float = 1.5, high_v: float = 3.5,
+                  min_period_s: float = 1e-3) -> FloatArray:  # fmt: skip
+    """Return the rising-edge times (s) of a whole tach record (batch form of TachDetector)."""
+    return TachDetector(fs, low_v, high_v, min_period_s).update(x)
+
+
+class AngleClock:
+    """Time as a monotone function of the input-shaft angle, from angle readings.
+
+    Knots (t_k, theta_k) come from tach pulses (theta_k = 2 pi k / ppr) or encoder readings.
+    Between knots k and k+1 the model is the PCHIP cubic with slopes from knots k-1..k+2, so a
+    query is answered only once knot k+2 exists (:meth:`valid_until`), and the answer never
+    changes when more knots arrive: online == batch.
+    """
+
+    def __init__(self) -> None:
+        self.theta = np.empty(0)
+        self.t = np.empty(0)
+        self._slope_cache: FloatArray | None = None
+
+    def add(self, t: Sequence[float] | FloatArray, theta: Sequence[float] | FloatArray) -> None:
+        """Append knots; angles must increase and times must increase.
+
+        Raises
+        ------
+        SignalError
+            If times or angles do not increase (a speed of zero or reversal).
+        """
+        t = np.asarray(t, dtype=np.float64)
+        theta = np.asarray(theta, dtype=np.float64)
+        if t.size == 0:
+            return
+        if not (np.all(np.isfinite(t)) and np.all(np.isfinite(theta))):
+            raise SignalError('angle readings hold NaN/inf')
+        all_t = np.concatenate([self.t[-1:], t])
+        all_theta = np.concatenate([self.theta[-1:], theta])
+        if np.any(np.diff(all_t) <= 0):
+            raise SignalError('angle readings must have increasing times (non-monotonic stamps)')
+        if np.any(np.diff(all_theta) <= 0):
+            raise SignalError('shaft angle does not increase: zero speed or reverse rotation')
+        self.t = np.concatenate([self.t, t])
+        self.theta = np.concatenate([self.theta, theta])
+        self._slope_cache = None
+
+    def drop_before(self, theta: float) -> None:
+        """Forget knots that no query at or after angle ``theta`` can need."""
+        k = int(np.searchsorted(self.theta, theta, side='right')) - 3
+        if k > 0:
+            self.t = self.t[k:]
+            self.theta = self.theta[k:]
+            self._slope_cache = None
+
+    @property
+    def valid_from(self) -> float:
+        """Return the smallest angle that can be queried (rad)."""
+        return float(self.theta[1]) if self.theta.size >= 4 else math.inf
+
+    @property
+    def valid_until(self) -> float:
+        """Return the largest angle that can be queried with its final answer (rad)."""
+        return float(self.theta[-3]) if self.theta.size >= 4 else -math.inf
+
+    def time_at(self, theta: FloatArray) -> FloatArray:
+        """Return t(theta) for angles in [valid_from, valid_until] (s)."""
+        theta = np.asarray(theta, dtype=np.float64)
+        if theta.size == 0:
+            return theta
+        if theta.min() < self.valid_from - 1e-12 or theta.max() > self.valid_until + 1e-12:
+            raise SignalError(
+                f'angle {theta.min():.6g}..{theta.max():.6g} rad outside the tracked range '
+                f'{self.valid_from:.6g}..{self.valid_until:.6g} rad'
+            )
+        k = np.clip(np.searchsorted(self.theta, theta, side='right') - 1, 1, self.theta.size - 3)
+        slopes = self._slopes()
+        x0, x1 = self.theta[k], self.theta[k + 1]
+        y0, y1 = self.t[k], self.t[k + 1]
+        d0, d1 = slopes[k], slopes[k + 1]
+        hh = x1 - x0
+        s = (theta - x0) / hh
+        h00 = (1 + 2 * s) * (1 - s) ** 2
+        h10 = s * (1 - s) ** 2
+        h01 = s * s * (3 - 2 * s)
+        h11 = s * s * (s - 1)
+        return np.asarray(h00 * y0 + h10 * hh * d0 + h01 * y1 + h11 * hh * d1)
+
+    def _slopes(self) -> FloatArray:
+        """Return the PCHIP (Fritsch-Carlson) slope at every interior knot (ends: 0, unused)."""
+        if self._slope_cache is not None and self._slope_cache.size == self.theta.size:
+            return self._slope_cache
+        h = np.diff(self.theta)
+        delta = np.diff(self.t) / h
+        w1 = 2 * h[1:] + h[:-1]
+        w2 = h[1:] + 2 * h[:-1]
+        with np.errstate(divide='ignore', invalid='ignore'):
+            inner = np.where(
+                delta[:-1] * delta[1:] > 0, (w1 + w2) / (w1 / delta[:-1] + w2 / delta[1:]), 0.0
+            )
+        self._slope_cache = np.concatenate([[0.0], inner, [0.0]])
+        return self._slope_cache
+
+    def speed_at(self, theta: FloatArray) -> FloatArray:
+        """Return the angular speed d(theta)/dt at angles ``theta`` (rad/s), by differences."""
+        eps = 1e-6
+        t1 = self.time_at(np.clip(theta + eps, None, self.valid_until))
+        t0 = self.time_at(np.clip(theta - eps, self.valid_from, None))
+        span = np.clip(theta + eps, None, self.valid_until) - np.clip(
+            theta - eps, self.valid_from, None
+        )
+        return np.asarray(span / (t1 - t0))
+
+
+def pulse_angles(count: int, start: int, pulses_per_rev: int) -> FloatArray:
+    """Return the angles 2 pi k / ppr of pulses ``start .. start + count - 1`` (rad)."""
+    return 2 * np.pi * (start + np.arange(count)) / pulses_per_rev
+
+
+def anti_alias_cutoff_hz(
+    fs: float, shaft: ShaftSpec, samples_per_rev: int, min_speed_rpm: float
+) -> float:
+    """Return the resampling anti-alias cut-off 0.4 M f_shaft,min, at most 0.45 fs (Hz)."""
+    return float(min(0.4 * samples_per_rev * min_speed_rpm / 60 * shaft.ratio, 0.45 * fs))
+
+
+def anti_alias_fir(fs: float, cutoff_hz: float) -> FloatArray:
+    """Return a linear-phase low-pass (Kaiser, ~80 dB, transition 20 % of the cut-off)."""
+    if cutoff_hz >= 0.44 * fs:
+        return np.array([1.0])
+    taps = min(int(2.5 * fs / max(0.2 * cutoff_hz, 1.0)) | 1, 1023)
+    return np.asarray(sps.firwin(taps, cutoff_hz, fs=fs, window=('kaiser', 8.0)))
+
+
+class PrefilterFir:
+    """A causal FIR on one channel with carried history (shared by several resamplers)."""
+
+    def __init__(self, taps: FloatArray) -> None:
+        self.taps = taps
+        self.delay = (taps.size - 1) // 2
+        self._history = np.zeros(taps.size - 1)
+
+    def __call__(self, x: FloatArray) -> FloatArray:
+        if self.taps.size == 1:
+            return np.asarray(x, dtype=np.float64)
+        data = np.concatenate([self._history, x])
+        self._history = data[-(self.taps.size - 1) :]
+        # Direct convolution: for a few hundred taps and ~1k-sample blocks it is 3x faster
+        # than overlap-add FFT convolution.
+        return np.convolve(data, self.taps, mode='valid')
+
+
+def _cubic_interp(x: FloatArray, pos: FloatArray) -> FloatArray:
+    """Catmull-Rom cubic interpolation of uniformly sampled ``x`` at fractional indices ``pos``."""
+    i = np.floor(pos).astype(np.int64)
+    f = pos - i
+    xm1, x0, x1, x2 = x[i - 1], x[i], x[i + 1], x[i + 2]
+    return np.asarray(
+        x0
+        + 0.5
+        * f
+        * (x1 - xm1 + f * (2 * xm1 - 5 * x0 + 4 * x1 - x2 + f * (3 * (x0 - x1) + x2 - xm1)))
+    )
+
+
+@dataclass(frozen=True)
+class ShaftSpec:
+    """A shaft of the train: its name and its speed ratio to the input shaft (z1 / z_shaft)."""
+
+    name: str
+    ratio: float
+
+
+def train_shafts(teeth: Sequence[int] = (36, 31, 24)) -> list[ShaftSpec]:
+    """Return the input, idle and output shafts of an input -> idle -> output gear train."""
+    z1, z2, z3 = teeth
+    return [ShaftSpec('input', 1.0), ShaftSpec('idle', z1 / z2), ShaftSpec('output', z1 / z3)]
+
+
+class OrderResampler:
+    """Resample a signal at ``samples_per_rev`` equal angle steps per revolution of one shaft.
+
+    Parameters
+    ----------
+    fs : float
+        Sample rate (Hz).
+    shaft : ShaftSpec
+        The tracked shaft (ratio to the input shaft).
+    samples_per_rev : int
+        Samples per revolution of the tracked shaft (power of two recommended).
+    min_speed_rpm : float
+        Lowest input speed expected; sets the anti-alias cut-off 0.4 * M * f_shaft,min.
+
+    Notes
+    -----
+    The anti-alias filter is a linear-phase FIR applied causally; its group delay is taken
+    out of the time axis, so the resampled signal is not shifted. Revolutions are numbered
+    from the first whole revolution the angle clock covers; :meth:`update` returns every
+    revolution that became complete, each as a row of shape (samples_per_rev,).
+    """
+
+    def __init__(
+        self,
+        fs: float,
+        shaft: ShaftSpec,
+        samples_per_rev: int,
+        min_speed_rpm: float = 300.0,
+        prefilter_delay: int | None = None,
+    ) -> None:
+        if samples_per_rev < 8:
+            raise SignalError(f'samples_per_rev must be >= 8, got {samples_per_rev}')
+        if not min_speed_rpm > 0:
+            raise SignalError(f'min_speed_rpm must be positive, got {min_speed_rpm}')
+        self.fs = float(fs)
+        self.shaft = shaft
+        self.m = samples_per_rev
+        self.cutoff_hz = anti_alias_cutoff_hz(fs, shaft, samples_per_rev, min_speed_rpm)
+        # With prefilter_delay the caller has already low-passed the samples (one FIR shared by
+        # the shafts of a channel) with that group delay.
+        self._fir = (
+            np.array([1.0]) if prefilter_delay is not None else anti_alias_fir(fs, self.cutoff_hz)
+        )
+        self._delay = prefilter_delay if prefilter_delay is not None else (self._fir.size - 1) // 2
+        self._history = np.zeros(self._fir.size - 1)
+        self._filtered = np.empty(0)  # filtered samples, first one is stream index _f0
+        self._f0 = -self._delay  # filtered sample i corresponds to raw time (i) / fs
+        self._received = 0
+        self.next_rev: int | None = None
+
+    @property
+    def delay_s(self) -> float:
+        """Return the anti-alias filter's group delay (s), compensated internally."""
+        return float(self._delay / self.fs)
+
+    def add_samples(self, x: FloatArray) -> None:
+        """Append raw samples (stream order)."""
+        x = np.asarray(x, dtype=np.float64)
+        data = np.concatenate([self._history, x])
+        y = np.convolve(data, self._fir, mode='valid') if self._fir.size > 1 else x.copy()
+        self._history = data[-(self._fir.size - 1) :] if self._fir.size > 1 else np.empty(0)
+        # Output y[i] is the filtered value at raw index (received + i - delay).
+        self._filtered = np.concatenate([self._filtered, y])
+        self._received += x.size
+
+    def revolutions(self, clock: AngleClock) -> tuple[FloatArray, FloatArray]:
+        """Return (revolution numbers, resampled rows) completed so far; consumes them."""
+        if clock.theta.size < 4:
+            return np.empty(0), np.empty((0, self.m))
+        per_rev = 2 * np.pi / self.shaft.ratio  # input-shaft angle of one tracked revolution
+        if self.next_rev is None:
+            self.next_rev = int(math.ceil(clock.valid_from / per_rev))
+        rows = []
+        numbers = []
+        last_raw = self._received - 1 - self._delay - 2  # interpolation needs 2 samples ahead
+        while True:
+            r = self.next_rev
+            theta_end = (r + 1) * per_rev
+            if theta_end > clock.valid_until:
+                break
+            theta = (r + np.arange(self.m) / self.m) * per_rev
+            t = clock.time_at(theta)
+            pos = t * self.fs - self._f0
+            if pos[-1] + self._f0 > last_raw:
+                break
+            if pos[0] < 1:
+                raise SignalError(
+                    'revolution starts before the buffered samples (gap in the stream)'
+                )
+            rows.append(_cubic_interp(self._filtered, pos))
+            numbers.append(r)
+            self.next_rev = r + 1
+        # Keep only the samples still needed (a few before the next revolution).
+        if self.next_rev is not None and clock.valid_from < math.inf:
+            theta_next = max(self.next_rev * per_rev, clock.valid_from)
+            if theta_next <= clock.valid_until:
+                keep_from = int(clock.time_at(np.array([theta_next]))[0] * self.fs) - 4 - self._f0
+                # Never past the buffered samples: the next ones must keep their index.
+                keep_from = min(keep_from, self._filtered.size)
+                if keep_from > 0:
+                    self._filtered = self._filtered[keep_from:]
+                    self._f0 += keep_from
+        if rows:
+            return np.asarray(numbers, dtype=np.float64), np.vstack(rows)
+        return np.empty(0), np.empty((0, self.m))
