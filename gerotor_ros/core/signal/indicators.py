@@ -16,10 +16,11 @@ def kurtosis(x: FloatArray) -> float:
     """Return the kurtosis N sum (x - mean)^4 / (sum (x - mean)^2)^2 (3 for Gaussian noise)."""
     x = np.asarray(x, dtype=np.float64)
     d = x - x.mean()
-    m2 = float(np.sum(d * d))
+    d2 = d * d
+    m2 = float(np.sum(d2))
     if m2 == 0:
         raise SignalError('kurtosis of a constant signal is undefined')
-    return float(x.size * np.sum(d**4) / m2**2)
+    return float(x.size * np.dot(d2, d2) / m2**2)
 
 
 def crest_factor(x: FloatArray) -> float:

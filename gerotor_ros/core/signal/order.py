@@ -376,8 +376,9 @@ class OrderResampler:
             rows.append(_cubic_interp(self._filtered, pos))
             numbers.append(r)
             self.next_rev = r + 1
-        # Keep only the samples still needed (a few before the next revolution).
-        if self.next_rev is not None and clock.valid_from < math.inf:
+        # Keep only the samples still needed (a few before the next revolution); only when a
+        # revolution was consumed, the start of the next one moved.
+        if rows and clock.valid_from < math.inf:
             theta_next = max(self.next_rev * per_rev, clock.valid_from)
             if theta_next <= clock.valid_until:
                 keep_from = int(clock.time_at(np.array([theta_next]))[0] * self.fs) - 4 - self._f0
