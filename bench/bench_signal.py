@@ -92,12 +92,10 @@ def main() -> None:
         rate = online(data, block)
         print(f'online chain, blocks of {block}: {rate / 1e6:5.2f} M samples per CPU s '
               f'({100 * 8 * FS / rate:.1f} % of a core for 8 channels)')  # fmt: skip
-    print(
-        f'naive batch recomputation (2 s window, 0.32 s hop): {naive(data) / 1e6:5.2f} M samples per CPU s'
-    )
-    print(
-        f'bare numpy chain (filter + linear resampling + FFT + Hilbert): {bare(data) / 1e6:5.2f} M samples per CPU s'
-    )
+    rate = naive(data) / 1e6
+    print(f'naive batch recomputation (2 s window, 0.32 s hop): {rate:5.2f} M samples per CPU s')
+    rate = bare(data) / 1e6
+    print(f'bare numpy chain (filter, resampling, FFT, Hilbert): {rate:5.2f} M samples/CPU s')
 
 
 if __name__ == '__main__':

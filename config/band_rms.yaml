@@ -1,5 +1,5 @@
 # band_rms: per-channel band RMS and A-weighted level (see README, "band_rms").
-band_rms:
+/**/band_rms:
   ros__parameters:
     frame_duration_s: 0.16
     update_period_s: 0.16

@@ -1,5 +1,5 @@
 # sim_rig: simulated pump + rig (README, "sim_rig"). Defaults of every parameter.
-sim_rig:
+/**/sim_rig:
   ros__parameters:
     sample_rate_hz: 51200.0
     block_size: 1024

@@ -16,6 +16,8 @@ from gerotor_ros.core.params import ParamSet, load_params_file
 
 NODE_MODULES = {
     'band_rms': 'gerotor_ros.nodes.band_rms',
+    'detector': 'gerotor_ros.nodes.detector',
+    'tsa': 'gerotor_ros.nodes.tsa',
     'sim_rig': 'gerotor_ros.nodes.sim_rig',
 }
 """Executable name to module; every module defines ``SPECS`` (its ParamSet)."""
@@ -93,6 +95,16 @@ def _cmd_model_sweep(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_up(args: argparse.Namespace) -> int:
+    from gerotor_ros.bringup import run_up
+
+    status = run_up(args.scenario, Path(args.out), args.duration, args.rate_factor)
+    raised = [a for a in status.alerts if a.level in ('WARN', 'ERROR')]
+    logs = Path(args.out) / 'logs'
+    print(f'{len(raised)} alert level change(s) to WARN/ERROR; node logs in {logs}')
+    return 0
+
+
 def _model_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--out', required=True, help='output directory')
     parser.add_argument('--params', metavar='YAML', help='model parameters (section "model")')
@@ -135,6 +147,19 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument('--quick', action='store_true', help='thinned grid for a smoke run')
     _model_options(sweep)
     sweep.set_defaults(func=_cmd_model_sweep)
+
+    up = sub.add_parser('up', help='start the simulated rig and its monitors, with a live status')
+    up.add_argument(
+        'scenario', nargs='?', default='healthy_700', help='config/scenarios/<name>.yaml'
+    )
+    up.add_argument(
+        '--duration', type=float, help='simulated seconds, then stop (default: until Ctrl-C)'
+    )
+    up.add_argument(
+        '--rate-factor', type=float, default=1.0, help='simulation speed relative to real time'
+    )
+    up.add_argument('--out', default='out/up', help='directory for the node logs')
+    up.set_defaults(func=_cmd_up)
     return parser
 
 

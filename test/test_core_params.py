@@ -75,8 +75,10 @@ def test_config_yaml_lists_exactly_the_spec_parameters_with_valid_values(node):
     path = CONFIG / f'{node}.yaml'
     specs = node_specs(node)
     document = yaml.safe_load(path.read_text())
-    assert list(document) == [node], f'{path} must hold one section named {node}'
-    values = flatten_params(document[node]['ros__parameters'])
+    # '/**/node' matches the node in any namespace (a bare 'node' key would only match a
+    # node in the root namespace, and ours live in /gerotor).
+    assert list(document) == [f'/**/{node}'], f'{path} must hold one section /**/{node}'
+    values = flatten_params(document[f'/**/{node}']['ros__parameters'])
     assert list(values) == specs.names(), f'{path} and the spec of {node} differ'
     specs.validate(values, complete=True)
     # The shipped file documents the defaults; scenario files elsewhere override them.
@@ -87,6 +89,9 @@ def test_every_yaml_in_config_names_known_nodes_and_validates():
     for path in sorted(CONFIG.rglob('*.yaml')):
         document = yaml.safe_load(path.read_text())
         for section in document:
+            assert str(section).startswith('/**/'), (
+                f'{path}: use /**/{section} to match any namespace'
+            )
             node = str(section).rstrip('/').split('/')[-1]
             assert node in NODE_MODULES, f'{path}: unknown node {section!r}'
             node_specs(node).validate(load_params_file(path, node))

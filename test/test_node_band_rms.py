@@ -136,8 +136,9 @@ def test_nan_block_is_reported_and_skipped_and_the_node_keeps_running(launch, ro
 
     assert ros_client.spin_until(warned, timeout=5.0)
     status = [s for s in statuses if s.name == 'gerotor/band_rms'][-1]
-    assert 'NaN' in status.message
-    assert {kv.key: kv.value for kv in status.values}['dropped_inputs'] == '1'
+    assert '1 NaN/inf block' in status.message
+    values = {kv.key: kv.value for kv in status.values}
+    assert values['NaN_inf_block'] == '1'
     node.assert_alive()
 
 

@@ -83,6 +83,24 @@ def test_same_seed_gives_identical_frames_and_another_seed_does_not(launch, ros_
     assert runs['a'] != runs['c']
 
 
+def test_a_scenario_params_file_sets_the_operating_point(launch, ros_client):
+    frames, infos, encoder, truth = [], [], [], []
+    _subscribe(ros_client, frames, infos, encoder, truth)
+    node = launch(
+        'sim_rig',
+        '--params-file', str(CONFIG / 'scenarios' / 'cavitation_onset.yaml'),
+        '-p', 'duration_s:=0.1',
+        params_file=CONFIG / 'sim_rig.yaml',
+    )  # fmt: skip
+    assert ros_client.spin_until(lambda: len(infos) >= 1, timeout=20.0), node.stderr
+    info = json.loads(infos[-1].data)
+    assert info['operating_point']['input_speed_rpm'] == 2000.0
+    assert info['operating_point']['ramp_end_rpm'] == 3000.0
+    assert info['cavitation_enabled'] is True
+    assert info['model']['ste_scale'] == 0.5 and info['model']['fluctuation_factor'] == 0.5
+    node.wait(timeout=20.0)
+
+
 def test_a_wrong_sample_rate_stops_the_node_with_a_clear_message(launch):
     node = launch('sim_rig', '-p', 'sample_rate_hz:=48000.0')
     assert node.wait() == 2

@@ -30,6 +30,7 @@ from gerotor_ros.core.signal.order import (
 from gerotor_ros.core.signal.spectra import (
     band_envelope_spectrum,
     harmonic_amplitudes,
+    line_amplitude,
     line_to_floor,
     mesh_harmonic_rms,
 )
@@ -117,7 +118,7 @@ class AngleSource:
         self._needed[id(owner)] = theta
         self.clock.drop_before(min(self._needed.values()))
 
-    def add_tach(self, x: FloatArray) -> int:
+    def add_tach(self, x: NDArray[np.floating]) -> int:
         """Feed tach samples; return the number of new pulses."""
         edges = self.detector.update(x)
         if edges.size:
@@ -201,21 +202,23 @@ class ChannelMonitor:
         self._pending_frames: list[tuple[int, FloatArray]] = []
         self.index = 0
 
-    def add_samples(self, x: FloatArray) -> None:
+    def add_samples(self, x: NDArray[np.floating]) -> None:
         """Append samples of this channel (the angle source must be fed for the same block)."""
-        x = np.asarray(x, dtype=np.float64)
-        if not np.all(np.isfinite(x)):
-            raise SignalError(f'{int(np.count_nonzero(~np.isfinite(x)))} samples are NaN or inf')
-        filtered = self._prefilter(x)
+        samples: FloatArray = np.asarray(x, dtype=np.float64)
+        if not np.all(np.isfinite(samples)):
+            raise SignalError(
+                f'{int(np.count_nonzero(~np.isfinite(samples)))} samples are NaN or inf'
+            )
+        filtered = self._prefilter(samples)
         for resampler in self._resamplers:
             resampler.add_samples(filtered)
-        self._buffer = np.concatenate([self._buffer, x])
+        self._buffer = np.concatenate([self._buffer, samples])
         frame = self.frame_length
         while self._buffer.size >= frame:
             self._pending_frames.append((self._buffer_start, self._buffer[:frame].copy()))
             self._buffer = self._buffer[frame:]
             self._buffer_start += frame
-        self.index += x.size
+        self.index += samples.size
 
     def frames(self) -> list[FrameFeatures]:
         """Return the frames whose speed is known (or that can never get one)."""
@@ -257,6 +260,9 @@ class ChannelMonitor:
             if amps[0] > 0:
                 values['hr2'], values['hr3'] = ind.harmonic_ratios(amps)
             ef, espec = band_envelope_spectrum(data, self.fs, c.envelope_band_hz)
+            # Chamber-locked bubble collapses: the f_p line of the high-band envelope (unit of
+            # the channel) and its ratio to the envelope floor.
+            values['envelope_pump_line'] = line_amplitude(ef, espec, f_p)
             values['envelope_pump_ratio'] = line_to_floor(ef, espec, f_p)
         return FrameFeatures(start, speed, values)
 
@@ -327,7 +333,7 @@ class ChannelMonitor:
 
 
 FRAME_VALUES = ('rms', 'rms0', 'rms1', 'rms2', 'kurtosis', 'crest_factor', 'mesh_h1', 'mesh_h2',
-                'mesh_h3', 'hr2', 'hr3', 'envelope_pump_ratio')  # fmt: skip
+                'mesh_h3', 'hr2', 'hr3', 'envelope_pump_line', 'envelope_pump_ratio')  # fmt: skip
 """Names of the per-frame values (rms0 and later need the speed)."""
 
 

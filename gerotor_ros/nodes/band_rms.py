@@ -102,7 +102,7 @@ class BandRmsNode(GerotorNode):
         )
 
     def _on_gap(self, missing: int) -> None:
-        self.report_error(f'gap of {missing} samples in daq/frames; framing restarts')
+        self.report_error(f'gap of {missing} samples in daq/frames; framing restarts', 'gap')
         for tracker in self.trackers.values():
             tracker.skip(missing)
 

@@ -52,6 +52,7 @@ class GerotorNode(Node):
         super().__init__(name, namespace=kwargs.pop('namespace', None) or '/gerotor', **kwargs)
         self.params: dict[str, Any] = declare_params(self, self.SPECS, self.on_params_changed)
         self.errors = 0
+        self.error_kinds: dict[str, int] = {}
         self.last_error = ''
         self._diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', qos.EVENTS)
         self._heartbeat = self.create_timer(1.0, self._publish_heartbeat)
@@ -60,20 +61,22 @@ class GerotorNode(Node):
         """Apply changed run-time parameters; the default stores them."""
         self.params.update(changed)
 
-    def report_error(self, what: str) -> None:
-        """Count and log (throttled) one dropped input; the node keeps running."""
+    def report_error(self, what: str, kind: str = 'bad input') -> None:
+        """Count and log (throttled) one dropped input of ``kind``; the node keeps running."""
         self.errors += 1
+        self.error_kinds[kind] = self.error_kinds.get(kind, 0) + 1
         self.last_error = what
         self.get_logger().warning(what, throttle_duration_sec=5.0)
 
     def node_status(self) -> tuple[str, str, dict[str, Any]]:
         """Return ``(level, message, values)`` of this node for /diagnostics."""
         if self.errors:
-            return (
-                'WARN',
-                f'{self.errors} inputs dropped; last: {self.last_error}',
-                {'dropped_inputs': self.errors},
+            counts = ', '.join(f'{n} {k}' for k, n in sorted(self.error_kinds.items()))
+            values: dict[str, Any] = {'dropped_inputs': self.errors}
+            values.update(
+                {k.replace(' ', '_').replace('/', '_'): n for k, n in self.error_kinds.items()}
             )
+            return 'WARN', f'{counts}; last: {self.last_error}', values
         return 'OK', 'running', {}
 
     def extra_statuses(self) -> list[DiagnosticStatus]:

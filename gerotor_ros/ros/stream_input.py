@@ -61,7 +61,9 @@ class StreamInput:
     def _frames_cb(self, msg: PointCloud2) -> None:
         info = self.info
         if info is None:
-            self._node.report_error('daq/frames received before daq/info; block dropped')
+            self._node.report_error(
+                'daq/frames received before daq/info; block dropped', 'block before daq/info'
+            )
             return
         try:
             names, block = frames_array(msg)
@@ -70,12 +72,14 @@ class StreamInput:
                     f'block channels {names} differ from daq/info {info.channel_names}'
                 )
             if not np.all(np.isfinite(block)):
-                raise SignalError(
-                    f'block at {msg.header.stamp.sec}.{msg.header.stamp.nanosec:09d} s holds '
-                    f'{int(np.count_nonzero(~np.isfinite(block)))} NaN/inf samples'
+                self._node.report_error(
+                    f'dropped block at {msg.header.stamp.sec}.{msg.header.stamp.nanosec:09d} s: '
+                    f'{int(np.count_nonzero(~np.isfinite(block)))} NaN/inf samples',
+                    'NaN/inf block',
                 )
+                return
         except SignalError as exc:
-            self._node.report_error(f'dropped block: {exc}')
+            self._node.report_error(f'dropped block: {exc}', 'malformed block')
             return
         stamp_ns = stamp_to_ns(msg.header.stamp)
         if self._t0_ns is None:
@@ -83,7 +87,8 @@ class StreamInput:
         index = round((stamp_ns - self._t0_ns) * info.sample_rate_hz * 1e-9)
         if index < self._next_index:
             self._node.report_error(
-                f'block stamp goes back {self._next_index - index} samples; block dropped'
+                f'block stamp goes back {self._next_index - index} samples; block dropped',
+                'out-of-order block',
             )
             return
         if index > self._next_index:

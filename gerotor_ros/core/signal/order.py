@@ -62,7 +62,7 @@ class TachDetector:
         self._last_edge = -math.inf
         self._prev = math.nan
 
-    def update(self, x: FloatArray) -> FloatArray:
+    def update(self, x: NDArray[np.floating]) -> FloatArray:
         """Return the times (s) of rising edges completed by the samples ``x``."""
         x = np.asarray(x, dtype=np.float64)
         if not np.all(np.isfinite(x)):

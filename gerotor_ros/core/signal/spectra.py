@@ -125,6 +125,12 @@ def band_envelope_spectrum(
     return amplitude_spectrum(env, fs_env)
 
 
+def line_amplitude(freqs: FloatArray, spec: FloatArray, f_line: float) -> float:
+    """Return the largest amplitude within 1.5 bins of ``f_line`` (0 if outside the axis)."""
+    near = np.abs(freqs - f_line) <= 1.5 * (freqs[1] - freqs[0])
+    return float(np.max(spec[near])) if np.any(near) else 0.0
+
+
 def line_to_floor(freqs: FloatArray, spec: FloatArray, f_line: float, harmonics: int = 3,
                   floor_band_hz: tuple[float, float] = (10.0, 500.0)) -> float:  # fmt: skip
     """Return sum_k E(k f_line) / median(E over floor_band) (dimensionless).

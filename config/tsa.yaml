@@ -1,0 +1,20 @@
+# tsa: defaults of every parameter (README, "tsa").
+/**/tsa:
+  ros__parameters:
+    channels: [accel_x, accel_y, mic]
+    angle_source: tach
+    tach_channel: tach
+    pulses_per_rev: 1
+    tach_low_v: 1.5
+    tach_high_v: 3.5
+    teeth: [36, 31, 24]
+    rotor_lobes: 4
+    samples_per_rev: 1024
+    tsa_revs: 16
+    tsa_mode: block
+    min_speed_rpm: 600.0
+    frame_s: 0.32
+    band_split_hz: 3000.0
+    band_high_hz: 10000.0
+    sidebands: 0
+    publish_waveforms: true

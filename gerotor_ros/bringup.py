@@ -1,0 +1,194 @@
+"""``gerotor up``: start the rig graph as separate processes and show a live status.
+
+The same graph as ``launch/rig.launch.py`` for installs without ``ros2 launch``: sim_rig (with
+a scenario), band_rms, tsa and detector, each with its ``config/<node>.yaml`` and the scenario
+file. Ctrl-C (or the end of a finite simulation) stops every process cleanly.
+"""
+
+from __future__ import annotations
+
+import math
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, TextIO
+
+from gerotor_ros.paths import config_dir, scenario_file
+
+NODES = ('sim_rig', 'band_rms', 'tsa', 'detector')
+LEVEL_NAMES = {0: 'OK', 1: 'WARN', 2: 'ERROR', 3: 'STALE'}
+
+
+@dataclass
+class Alert:
+    """One level change seen on ``alerts`` (data time of the change when known)."""
+
+    name: str
+    level: str
+    message: str
+    wall_s: float
+
+
+@dataclass
+class RigStatus:
+    """What the status screen shows, updated from the topics."""
+
+    speed_rpm: float = math.nan
+    simulated_s: float = math.nan
+    levels: dict[str, float] = field(default_factory=dict)
+    dba: float = math.nan
+    states: dict[str, str] = field(default_factory=dict)
+    alerts: list[Alert] = field(default_factory=list)
+
+    def line(self) -> str:
+        """Return the one-line status."""
+        lv = self.levels
+        states = '  '.join(f'{k.split("/", 1)[1]} {v}' for k, v in sorted(self.states.items())
+                           if k in ('gerotor/cavitation', 'gerotor/backlash_impact'))  # fmt: skip
+        return (
+            f't {self.simulated_s:6.1f} s | {self.speed_rpm:6.0f} rpm | '
+            f'accel_x rms {lv.get("rms", math.nan):7.1f} '
+            f'rms1 {lv.get("rms1", math.nan):7.1f} rms2 {lv.get("rms2", math.nan):7.1f} m/s^2 | '
+            f'{self.dba:5.1f} dBA | {states}'
+        )
+
+
+def level_name(level: bytes | int) -> str:
+    """Return OK/WARN/ERROR/STALE of a DiagnosticStatus level (rclpy gives ``bytes``)."""
+    value = level[0] if isinstance(level, (bytes, bytearray)) else int(level)
+    return LEVEL_NAMES.get(value, str(value))
+
+
+def _node_command(node: str, scenario: Path | None, extra: list[str]) -> list[str]:
+    exe = Path(sys.executable).parent / node
+    argv = [str(exe), '--ros-args', '--params-file', str(config_dir() / f'{node}.yaml')]
+    if scenario is not None:
+        argv += ['--params-file', str(scenario)]
+    return argv + extra
+
+
+def start_graph(
+    scenario: str | None, log_dir: Path, sim_args: list[str]
+) -> dict[str, subprocess.Popen[bytes]]:
+    """Start every node of the graph with its log files in ``log_dir``."""
+    log_dir.mkdir(parents=True, exist_ok=True)
+    path = scenario_file(scenario) if scenario else None
+    procs = {}
+    for node in NODES:
+        extra = sim_args if node == 'sim_rig' else []
+        log = (log_dir / f'{node}.log').open('wb')
+        procs[node] = subprocess.Popen(
+            _node_command(node, path, extra), stdout=log, stderr=subprocess.STDOUT
+        )
+    return procs
+
+
+def stop_graph(procs: dict[str, subprocess.Popen[bytes]], timeout: float = 10.0) -> dict[str, int]:
+    """SIGINT every process, wait, kill what does not stop; return the exit codes."""
+    for proc in procs.values():
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGINT)
+    deadline = time.monotonic() + timeout
+    codes = {}
+    for name, proc in procs.items():
+        try:
+            codes[name] = proc.wait(timeout=max(deadline - time.monotonic(), 0.1))
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            codes[name] = proc.wait()
+    return codes
+
+
+def run_up(
+    scenario: str | None,
+    out: Path,
+    duration_s: float | None,
+    rate_factor: float,
+    stream: TextIO = sys.stdout,
+) -> RigStatus:
+    """Run the graph until Ctrl-C or the end of ``duration_s`` simulated seconds."""
+    import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.executors import SingleThreadedExecutor
+    from sensor_msgs.msg import JointState
+
+    import gerotor_ros.ros  # noqa: F401  (environment before rclpy)
+    from gerotor_ros.ros import qos
+
+    sim_args = ['-p', f'rate_factor:={rate_factor}']
+    if duration_s:
+        sim_args += ['-p', f'duration_s:={duration_s}']
+    status = RigStatus()
+    procs = start_graph(scenario, out / 'logs', sim_args)
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    node = rclpy.create_node('gerotor_up', context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    start = time.monotonic()
+
+    def on_diag(msg: Any) -> None:
+        for s in msg.status:
+            status.states[s.name] = level_name(s.level)
+            if s.name == 'gerotor/sim_rig':
+                kv = {k.key: k.value for k in s.values}
+                status.simulated_s = float(kv.get('simulated_s', 'nan'))
+
+    def on_alerts(msg: Any) -> None:
+        for s in msg.status:
+            level = level_name(s.level)
+            status.alerts.append(Alert(s.name, level, s.message, time.monotonic() - start))
+            print(f'\nALERT {s.name}: {level} - {s.message}', file=stream, flush=True)
+
+    def on_monitor(msg: Any) -> None:
+        values = dict(zip(msg.name, msg.position))
+        status.speed_rpm = values.get('speed_rpm', math.nan)
+        status.levels = values
+
+    def on_mic(msg: Any) -> None:
+        values = dict(zip(msg.name, msg.position))
+        status.dba = values.get('dba', math.nan)
+
+    node.create_subscription(DiagnosticArray, '/diagnostics', on_diag, qos.EVENTS)
+    node.create_subscription(DiagnosticArray, '/gerotor/alerts', on_alerts, qos.EVENTS)
+    node.create_subscription(JointState, '/gerotor/monitor/accel_x', on_monitor, qos.STREAM)
+    node.create_subscription(JointState, '/gerotor/band_rms/mic', on_mic, qos.STREAM)
+    tty = stream.isatty()
+    last_print = 0.0
+    try:
+        while True:
+            executor.spin_once(timeout_sec=0.1)
+            now = time.monotonic()
+            if now - last_print >= (0.5 if tty else 2.0):
+                last_print = now
+                print(
+                    ('\r' if tty else '') + status.line(),
+                    end='' if tty else '\n',
+                    file=stream,
+                    flush=True,
+                )
+            if procs['sim_rig'].poll() is not None:
+                # The source finished: give the monitors a moment to publish their last frames.
+                end = time.monotonic() + 2.0
+                while time.monotonic() < end:
+                    executor.spin_once(timeout_sec=0.1)
+                break
+            dead = [n for n, p in procs.items() if p.poll() is not None and n != 'sim_rig']
+            if dead:
+                print(f'\nnode(s) {", ".join(dead)} stopped; see {out / "logs"}', file=stream)
+                break
+    except KeyboardInterrupt:
+        print('\nstopping...', file=stream)
+    finally:
+        codes = stop_graph(procs)
+        executor.shutdown()
+        node.destroy_node()
+        context.try_shutdown()
+    bad = {n: c for n, c in codes.items() if c not in (0, -2, 130)}
+    print(('\n' if tty else '') + f'stopped: exit codes {codes}', file=stream)
+    if bad:
+        print(f'nodes failed: {bad}; logs in {out / "logs"}', file=stream)
+    return status

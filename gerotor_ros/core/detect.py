@@ -1,0 +1,259 @@
+"""Alarm logic of industrial condition monitors, independent of ROS.
+
+A :class:`AlarmRule` turns a stream of (time, indicator value, speed) into levels OK, WARN
+(alert), ERROR (danger) with hysteresis, enter and leave delays, speed gating, optional latching
+and optional per-speed baseline learning. A :class:`SensorCheck` flags flat-lined, clipped or
+missing channels. Time is always an argument (data time from stamps), never the wall clock.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from enum import IntEnum
+
+import numpy as np
+from numpy.typing import NDArray
+
+from gerotor_ros.core.errors import ParameterError
+
+
+class Level(IntEnum):
+    """Alarm levels, numbered as diagnostic_msgs/DiagnosticStatus."""
+
+    OK = 0
+    WARN = 1
+    ERROR = 2
+    STALE = 3
+
+
+@dataclass(frozen=True)
+class RuleConfig:
+    """Settings of one alarm rule.
+
+    Attributes
+    ----------
+    name : str
+        Status name (``gerotor/cavitation``).
+    indicator : str
+        Feature the rule watches (``envelope_pump_line``, ``kurtosis``, ...).
+    unit : str
+        Unit of the indicator, used in the reported keys (``m_s2``, ``''``).
+    alert, danger : float
+        Thresholds of WARN and ERROR (indicator units, or ratios to the baseline when
+        baseline learning is on).
+    hysteresis : float
+        A level is left only when the value falls below threshold * (1 - hysteresis).
+    enter_delay_s, leave_delay_s : float
+        How long a higher (lower) level must persist before it is entered (left).
+    min_speed_rpm, max_speed_rpm : float
+        The rule is active only inside this input-speed range; outside it is gated (OK).
+    latch : bool
+        Alarms stay until acknowledged.
+    baseline_s : float
+        If > 0, learn the indicator's mean per speed bin during the first ``baseline_s`` of data
+        and judge the value as a ratio to it.
+    baseline_bin_rpm : float
+        Width of the speed bins of the baseline.
+    """
+
+    name: str
+    indicator: str
+    unit: str
+    alert: float
+    danger: float
+    hysteresis: float = 0.2
+    enter_delay_s: float = 0.6
+    leave_delay_s: float = 2.0
+    min_speed_rpm: float = 0.0
+    max_speed_rpm: float = 1e5
+    latch: bool = False
+    baseline_s: float = 0.0
+    baseline_bin_rpm: float = 100.0
+
+    def __post_init__(self) -> None:
+        if not 0 < self.alert < self.danger:
+            raise ParameterError(
+                f'{self.name}: thresholds need 0 < alert ({self.alert}) < danger ({self.danger})'
+            )
+        if not 0 <= self.hysteresis < 1:
+            raise ParameterError(
+                f'{self.name}: hysteresis must be in [0, 1), got {self.hysteresis}'
+            )
+        if self.enter_delay_s < 0 or self.leave_delay_s < 0:
+            raise ParameterError(f'{self.name}: delays must be >= 0 s')
+        if not self.min_speed_rpm < self.max_speed_rpm:
+            raise ParameterError(f'{self.name}: speed range is empty')
+
+
+@dataclass(frozen=True)
+class Transition:
+    """A change of level at data time ``time_s``."""
+
+    name: str
+    level: Level
+    previous: Level
+    time_s: float
+    value: float
+    message: str
+
+
+@dataclass
+class AlarmRule:
+    """State machine of one rule; feed it with :meth:`update`."""
+
+    config: RuleConfig
+    level: Level = Level.OK
+    value: float = math.nan
+    judged: float = math.nan
+    gated: bool = True
+    _candidate: Level = Level.OK
+    _since: float = math.nan
+    _baseline: dict[int, list[float]] = field(default_factory=dict)
+    _learn_until: float | None = None
+    _last_t: float = -math.inf
+
+    def relearn(self) -> None:
+        """Forget the baseline and learn again from the next value on."""
+        self._baseline.clear()
+        self._learn_until = None
+
+    def acknowledge(self) -> Transition | None:
+        """Reset a latched alarm to the level the value now justifies (immediately)."""
+        target = self._raw_level(self.judged) if not self.gated else Level.OK
+        if target != self.level:
+            return self._set(
+                target, self._since if math.isfinite(self._since) else 0.0, 'acknowledged'
+            )
+        return None
+
+    @property
+    def learning(self) -> bool:
+        """Return True while the baseline is being learned."""
+        if self.config.baseline_s <= 0:
+            return False
+        return self._learn_until is None or self._last_t <= self._learn_until
+
+    def _raw_level(self, value: float) -> Level:
+        c = self.config
+        if not math.isfinite(value):
+            return Level.OK
+        keep = 1 - c.hysteresis
+        if value >= c.danger or (self.level == Level.ERROR and value >= c.danger * keep):
+            return Level.ERROR
+        if value >= c.alert or (self.level >= Level.WARN and value >= c.alert * keep):
+            return Level.WARN
+        return Level.OK
+
+    def _judge(self, t: float, value: float, speed: float) -> float:
+        c = self.config
+        if c.baseline_s <= 0:
+            return value
+        key = int(speed // c.baseline_bin_rpm) if math.isfinite(speed) else -1
+        if self._learn_until is None:
+            self._learn_until = t + c.baseline_s
+        if t <= self._learn_until:
+            self._baseline.setdefault(key, []).append(value)
+            return math.nan  # nothing is judged while learning
+        ref = self._baseline.get(key)
+        if not ref:
+            return math.nan  # a speed never seen while learning cannot be judged
+        mean = float(np.mean(ref))
+        return value / mean if mean > 0 else math.nan
+
+    def update(self, t: float, value: float, speed_rpm: float) -> Transition | None:
+        """Add one indicator value at data time ``t`` (s) and speed; return a level change."""
+        c = self.config
+        self.value = value
+        self._last_t = t
+        self.gated = not (
+            math.isfinite(speed_rpm) and c.min_speed_rpm <= speed_rpm <= c.max_speed_rpm
+        )
+        self.judged = self._judge(t, value, speed_rpm) if not self.gated else math.nan
+        target = Level.OK if self.gated else self._raw_level(self.judged)
+        if c.latch and target < self.level:
+            target = self.level
+        if target == self.level:
+            self._candidate = target
+            self._since = t
+            return None
+        if target != self._candidate:
+            self._candidate = target
+            self._since = t
+        delay = c.enter_delay_s if target > self.level else c.leave_delay_s
+        if t - self._since >= delay:
+            return self._set(target, t, self._describe())
+        return None
+
+    def _describe(self) -> str:
+        c = self.config
+        if self.gated:
+            return f'gated: speed outside [{c.min_speed_rpm:g}, {c.max_speed_rpm:g}] rpm'
+        ref = ' x baseline' if c.baseline_s > 0 else ''
+        return f'{c.indicator} {self.judged:.4g}{ref} (alert {c.alert:g}, danger {c.danger:g})'
+
+    def _set(self, level: Level, t: float, message: str) -> Transition:
+        previous = self.level
+        self.level = level
+        self._candidate = level
+        self._since = t
+        return Transition(self.config.name, level, previous, t, self.value, message)
+
+    def status_values(self) -> dict[str, float | str]:
+        """Return the KeyValues of the status: value, thresholds (units in the keys)."""
+        c = self.config
+        suffix = f'_{c.unit}' if c.unit else ''
+        return {
+            f'{c.indicator}{suffix}': self.value,
+            f'alert{suffix}': c.alert,
+            f'danger{suffix}': c.danger,
+            'gated': 'true' if self.gated else 'false',
+            'latched': 'true' if c.latch else 'false',
+        }
+
+    def message(self) -> str:
+        """Return the current status message."""
+        return 'learning baseline' if self.learning else self._describe()
+
+
+@dataclass
+class SensorCheck:
+    """Sensor fault detection of one channel: flat line, clipping (levels from samples).
+
+    Parameters
+    ----------
+    name : str
+        Channel name.
+    flat_threshold : float
+        A block whose peak-to-peak is below this (channel units) is flat.
+    clip_level : float
+        Absolute value at or above which a sample counts as clipped.
+    clip_fraction : float
+        Fraction of clipped samples in a block that makes it a fault.
+    blocks_to_fault : int
+        Consecutive bad blocks before the channel is declared faulty.
+    """
+
+    name: str
+    flat_threshold: float = 1e-6
+    clip_level: float = 1e9
+    clip_fraction: float = 1e-3
+    blocks_to_fault: int = 3
+    bad_blocks: int = 0
+    reason: str = ''
+
+    def update(self, block: NDArray[np.floating]) -> Level:
+        """Return ERROR once ``blocks_to_fault`` bad blocks in a row were seen, else OK."""
+        x = np.asarray(block, dtype=np.float64)
+        peak_to_peak = float(np.ptp(x)) if x.size else 0.0
+        clipped = float(np.mean(np.abs(x) >= self.clip_level)) if x.size else 0.0
+        if peak_to_peak < self.flat_threshold:
+            self.bad_blocks += 1
+            self.reason = f'flat line (peak-to-peak {peak_to_peak:.3g})'
+        elif clipped > self.clip_fraction:
+            self.bad_blocks += 1
+            self.reason = f'clipping ({100 * clipped:.2g} % of samples at +-{self.clip_level:g})'
+        else:
+            self.bad_blocks = 0
+            self.reason = ''
+        return Level.ERROR if self.bad_blocks >= self.blocks_to_fault else Level.OK

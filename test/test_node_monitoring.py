@@ -1,0 +1,215 @@
+"""The monitoring chain across processes: sim_rig -> tsa -> detector, alerts over DDS."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from conftest import CONFIG, RosClient
+
+FS = 51200.0
+
+
+class Watcher:
+    """Collects alerts, diagnostics, the first frame stamp and tsa features."""
+
+    def __init__(self, client: RosClient) -> None:
+        from diagnostic_msgs.msg import DiagnosticArray
+        from sensor_msgs.msg import JointState, PointCloud2
+
+        from gerotor_ros.ros import qos
+        from gerotor_ros.ros.frames import stamp_to_ns
+
+        self.alerts: list = []
+        self.diagnostics: list = []
+        self.first_stamp_ns: int | None = None
+        self.frames = 0
+        self.tsa: list = []
+        self.waveforms: list = []
+
+        def on_frames(msg):
+            if self.first_stamp_ns is None:
+                self.first_stamp_ns = stamp_to_ns(msg.header.stamp)
+            self.frames += 1
+
+        node = client.node
+        node.create_subscription(
+            DiagnosticArray, '/gerotor/alerts', lambda m: self.alerts.extend(m.status), qos.EVENTS
+        )
+        node.create_subscription(
+            DiagnosticArray,
+            '/diagnostics',
+            lambda m: self.diagnostics.extend(m.status),
+            qos.EVENTS,
+        )
+        node.create_subscription(PointCloud2, '/gerotor/daq/frames', on_frames, qos.STREAM)
+        node.create_subscription(
+            JointState, '/gerotor/tsa/accel_x/input/features', self.tsa.append, qos.STREAM
+        )
+        node.create_subscription(
+            PointCloud2, '/gerotor/tsa/accel_x/input/waveform', self.waveforms.append, qos.STREAM
+        )
+
+    def changes(self, name: str) -> list[tuple[str, float]]:
+        """Return (level, data time relative to the first frame) of the alerts of ``name``."""
+        from gerotor_ros.bringup import level_name
+
+        out = []
+        for s in self.alerts:
+            if s.name != name:
+                continue
+            kv = {k.key: k.value for k in s.values}
+            t = (
+                float(kv['data_time_s']) - self.first_stamp_ns * 1e-9
+                if 'data_time_s' in kv
+                else float('nan')
+            )
+            out.append((level_name(s.level), t))
+        return out
+
+    def latest(self, name: str) -> str | None:
+        from gerotor_ros.bringup import level_name
+
+        levels = [level_name(s.level) for s in self.diagnostics if s.name == name]
+        return levels[-1] if levels else None
+
+
+def _graph(launch, scenario: str, duration: float):
+    scen = str(CONFIG / 'scenarios' / f'{scenario}.yaml')
+    procs = [
+        launch(
+            'tsa',
+            '--params-file',
+            scen,
+            '-p',
+            'channels:=[accel_x]',
+            params_file=CONFIG / 'tsa.yaml',
+        ),
+        launch('detector', '--params-file', scen, params_file=CONFIG / 'detector.yaml'),
+    ]
+    return procs
+
+
+def _start_source(launch, scenario: str, duration: float):
+    scen = str(CONFIG / 'scenarios' / f'{scenario}.yaml')
+    return launch(
+        'sim_rig',
+        '--params-file',
+        scen,
+        '-p',
+        f'duration_s:={duration}',
+        params_file=CONFIG / 'sim_rig.yaml',
+    )
+
+
+def _spin_while_running(client, source) -> None:
+    # Keep spinning: a reader that is not serviced keeps only its last `depth` frames.
+    assert client.spin_until(lambda: not source.alive(), timeout=90.0)
+    assert source.wait() == 0, source.stderr
+
+
+def _wait_for_subscribers(client, procs):
+    from gerotor_ros.ros import qos  # noqa: F401
+
+    assert client.spin_until(
+        lambda: {'/gerotor/tsa', '/gerotor/detector'} <= client.node_names(), timeout=20.0
+    ), '\n'.join(p.stderr for p in procs)
+    client.spin_for(0.5)
+
+
+def test_cavitation_alert_rises_within_3_s_of_onset_and_never_before(launch, ros_client):
+    watcher = Watcher(ros_client)
+    procs = _graph(launch, 'cavitation_onset', 11.0)
+    _wait_for_subscribers(ros_client, procs)
+    source = _start_source(launch, 'cavitation_onset', 11.0)
+    _spin_while_running(ros_client, source)
+    ros_client.spin_for(2.0)
+    for p in procs:
+        p.assert_alive()
+    onset_s = 7.5  # the ramp 2000 -> 3000 rpm from 5 s to 10 s passes 2500 rpm at 7.5 s
+    cavitation = watcher.changes('gerotor/cavitation')
+    raised = [t for level, t in cavitation if level in ('WARN', 'ERROR')]
+    assert raised, f'no cavitation alert: {cavitation}'
+    assert onset_s <= raised[0] <= onset_s + 3.0, cavitation
+    assert 'ERROR' in [level for level, _ in cavitation]
+
+
+def test_backlash_impacts_raise_their_alert_and_cavitation_stays_ok_then_stale(launch, ros_client):
+    watcher = Watcher(ros_client)
+    procs = _graph(launch, 'backlash_impacts', 4.0)
+    _wait_for_subscribers(ros_client, procs)
+    source = _start_source(launch, 'backlash_impacts', 4.0)
+    _spin_while_running(ros_client, source)
+    ros_client.spin_for(1.0)
+    backlash = watcher.changes('gerotor/backlash_impact')
+    assert any(level in ('WARN', 'ERROR') for level, _ in backlash), backlash
+    assert all(level in ('OK', 'STALE') for level, _ in watcher.changes('gerotor/cavitation'))
+    assert watcher.latest('gerotor/cavitation') in ('OK', 'STALE')
+    # TSA of the input shaft: 16 revolutions at 700 rpm, 1024 samples per revolution.
+    assert watcher.tsa, 'no TSA record'
+    values = dict(zip(watcher.tsa[0].name, watcher.tsa[0].position))
+    assert values['n_averages'] == 16
+    assert values['speed_rpm'] == pytest.approx(700.0, rel=1e-3)
+    assert watcher.waveforms[0].width == 1024
+    # The source has stopped: within about a second every detector status turns STALE.
+    assert ros_client.spin_until(
+        lambda: watcher.latest('gerotor/backlash_impact') == 'STALE', timeout=5.0
+    )
+    assert watcher.latest('gerotor/sensor/accel_x') == 'STALE'
+    assert watcher.latest('gerotor/detector') == 'STALE'
+    for p in procs:
+        p.assert_alive()
+
+
+def test_tsa_node_reports_a_nan_block_skips_it_and_keeps_running(launch, ros_client):
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+    from sensor_msgs.msg import JointState, PointCloud2
+    from std_msgs.msg import String
+
+    from gerotor_ros.ros import qos
+    from gerotor_ros.ros.frames import frames_message
+
+    node = launch('tsa', '-p', 'channels:=[accel_x]', '-p', 'frame_s:=0.05')
+    statuses, features = [], []
+    ros_client.node.create_subscription(
+        DiagnosticArray, '/diagnostics', lambda m: statuses.extend(m.status), qos.EVENTS
+    )
+    ros_client.node.create_subscription(
+        JointState, '/gerotor/monitor/accel_x', features.append, qos.STREAM
+    )
+    info = ros_client.node.create_publisher(String, '/gerotor/daq/info', qos.LATCHED)
+    frames = ros_client.node.create_publisher(PointCloud2, '/gerotor/daq/frames', qos.STREAM)
+    info.publish(String(data=json.dumps({
+        'sample_rate_hz': FS, 'block_size': 1024, 'source': 'file',
+        'channels': [{'name': 'accel_x', 'unit': 'm/s^2'}, {'name': 'tach', 'unit': 'V'}],
+    })))  # fmt: skip
+    assert ros_client.spin_until(lambda: frames.get_subscription_count() > 0), node.stderr
+    ros_client.spin_for(0.3)
+    n = 1024 * 60
+    t = np.arange(n) / FS
+    theta = 2 * np.pi * 1000 / 60 * t
+    data = np.column_stack(
+        [np.cos(36 * theta), np.where(np.mod(theta / (2 * np.pi), 1) < 0.05, 5.0, 0.0)]
+    )
+    for k in range(60):
+        block = data[k * 1024 : (k + 1) * 1024].astype(np.float32)
+        if k == 30:
+            block[5, 0] = np.nan
+        frames.publish(
+            frames_message(block, ['accel_x', 'tach'], round(k * 1024 * 1e9 / FS), 'rig')
+        )
+        ros_client.spin_for(0.01)
+
+    def warned():
+        return any(
+            s.name == 'gerotor/tsa' and s.level == DiagnosticStatus.WARN and 'NaN' in s.message
+            for s in statuses
+        )
+
+    assert ros_client.spin_until(warned, timeout=5.0), node.stderr
+    node.assert_alive()
+    speeds = [dict(zip(m.name, m.position))['speed_rpm'] for m in features]
+    assert len(speeds) >= 10
+    assert speeds[2] == pytest.approx(1000.0, rel=1e-3)
+    assert speeds[-1] == pytest.approx(1000.0, rel=1e-3)  # tracking resumed after the NaN block
