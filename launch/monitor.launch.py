@@ -1,4 +1,4 @@
-"""Monitoring graph for a real ROS 2 install: ``ros2 launch gerotor_ros monitor.launch.py``.
+"""Monitors only (for a real DAQ source): ``ros2 launch gerotor_ros monitor.launch.py``.
 
 Without ``ros2 launch`` (PyPI wheels), start the same executables with their config files.
 """
@@ -13,7 +13,7 @@ from launch_ros.actions import Node
 def generate_launch_description() -> LaunchDescription:
     """Return the monitoring nodes, each with its ``config/<node>.yaml``."""
     config = os.path.join(get_package_share_directory('gerotor_ros'), 'config')
-    nodes = ['band_rms']
+    nodes = ['band_rms', 'tsa', 'detector']
     return LaunchDescription(
         [
             Node(

@@ -122,6 +122,8 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
         except (ParameterError, GerotorError) as exc:
             print(f'error: {exc}', file=sys.stderr)
             return 2
+        # rclpy's EventsExecutor spun at 50 % CPU per process with our timers and delivered
+        # nothing here (Kilted wheels); the single-threaded executor is used.
         executor = SingleThreadedExecutor()
         executor.add_node(node)
         executor.spin()
