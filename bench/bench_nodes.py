@@ -13,8 +13,6 @@ CPU and resident memory come from /proc of each node process; latency is the arr
 
 from __future__ import annotations
 
-import gerotor_ros  # noqa: F401
-
 import argparse
 import os
 import subprocess
@@ -25,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
+import gerotor_ros  # noqa: F401
 import gerotor_ros.ros  # noqa: F401
 from gerotor_ros.ros.runtime import FAST_DISCOVERY_PROFILE
 
@@ -44,7 +43,9 @@ def proc_stats(pid: int) -> tuple[float, float]:
 
 def start(name: str, args: list[str], env: dict[str, str], cwd: str) -> subprocess.Popen[bytes]:
     argv = [str(BIN / name), '--ros-args', '--params-file', str(CONFIG / f'{name}.yaml'), *args]
-    return subprocess.Popen(argv, env=env, cwd=cwd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    return subprocess.Popen(
+        argv, env=env, cwd=cwd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+    )
 
 
 def run(channels: int, seconds: float) -> None:
@@ -61,7 +62,11 @@ def run(channels: int, seconds: float) -> None:
                FASTDDS_DEFAULT_PROFILES_FILE=str(FAST_DISCOVERY_PROFILE))  # fmt: skip
     os.environ.update(env)
     tmp = tempfile.mkdtemp()
-    vib = ['accel_x', 'accel_y', 'mic'] if channels == 4 else [f'accel_{k}' for k in 'xyz'] + [f'ch{k}' for k in range(4)]
+    vib = (
+        ['accel_x', 'accel_y', 'mic']
+        if channels == 4
+        else [f'accel_{k}' for k in 'xyz'] + [f'ch{k}' for k in range(4)]
+    )
     vib[0] = 'accel_x'
     procs = {
         'band_rms': start('band_rms', [], env, tmp),
@@ -94,7 +99,12 @@ def run(channels: int, seconds: float) -> None:
                            ['accel_x', 'accel_y', 'mic', 'tach'], 1024, 0)  # fmt: skip
         blocks = [rig.next_block().samples for _ in range(200)]
         names = vib + ['tach']
-        info = StreamInfo(51200.0, 1024, tuple(ChannelInfo(n, 'm/s^2') for n in vib) + (ChannelInfo('tach', 'V'),), 'file')
+        info = StreamInfo(
+            51200.0,
+            1024,
+            tuple(ChannelInfo(n, 'm/s^2') for n in vib) + (ChannelInfo('tach', 'V'),),
+            'file',
+        )
         info_pub = node.create_publisher(String, '/gerotor/daq/info', qos.LATCHED)
         frames_pub = node.create_publisher(PointCloud2, '/gerotor/daq/frames', qos.STREAM)
         info_pub.publish(info_message(info))
@@ -108,9 +118,15 @@ def run(channels: int, seconds: float) -> None:
             while replay['k'] < due:
                 k = replay['k']
                 b = blocks[k % len(blocks)]
-                data = np.column_stack([b[:, 0]] + [b[:, i % 3] for i in range(1, len(vib))] + [b[:, 3]])
+                data = np.column_stack(
+                    [b[:, 0]] + [b[:, i % 3] for i in range(1, len(vib))] + [b[:, 3]]
+                )
                 # Blocks repeat after 4 s; stamps keep counting so the stream stays contiguous.
-                frames_pub.publish(frames_message(data, names, replay['ns0'] + round(k * 1024 * 1e9 / 51200), 'bench'))
+                frames_pub.publish(
+                    frames_message(
+                        data, names, replay['ns0'] + round(k * 1024 * 1e9 / 51200), 'bench'
+                    )
+                )
                 replay['k'] += 1
 
         node.create_timer(0.005, tick)
@@ -129,7 +145,9 @@ def run(channels: int, seconds: float) -> None:
         share = (b[name][0] - a[name][0]) / (tb - ta)
         if name != 'sim_rig':
             total += share
-        print(f'  {name:9s} CPU {100 * share:5.1f} % of a core, RSS {a[name][1]:6.1f} -> {b[name][1]:6.1f} MiB')
+        print(
+            f'  {name:9s} CPU {100 * share:5.1f} % of a core, RSS {a[name][1]:6.1f} -> {b[name][1]:6.1f} MiB'
+        )
     print(f'  monitors together: {100 * total:.1f} % of a core')
     lat = np.asarray(latencies[5:])
     if lat.size:

@@ -17,6 +17,8 @@ from gerotor_ros.core.params import ParamSet, load_params_file
 NODE_MODULES = {
     'band_rms': 'gerotor_ros.nodes.band_rms',
     'detector': 'gerotor_ros.nodes.detector',
+    'player': 'gerotor_ros.nodes.player',
+    'recorder': 'gerotor_ros.nodes.recorder',
     'tsa': 'gerotor_ros.nodes.tsa',
     'sim_rig': 'gerotor_ros.nodes.sim_rig',
 }

@@ -15,38 +15,16 @@ from numpy.typing import NDArray
 from sensor_msgs.msg import JointState
 
 from gerotor_ros.core.errors import SignalError
-from gerotor_ros.core.params import ParamSet, ParamSpec, split_list
+from gerotor_ros.core.params import split_list
 from gerotor_ros.core.signal.bands import Band, BandLevels, BandRmsTracker
 from gerotor_ros.core.stream import StreamInfo
 from gerotor_ros.ros import qos
 from gerotor_ros.ros.frames import ns_to_stamp
 from gerotor_ros.ros.node import GerotorNode, run_node
 from gerotor_ros.ros.stream_input import StreamInput
+from gerotor_ros.specs import BAND_RMS_SPECS
 
-SPECS = ParamSet(
-    [
-        ParamSpec('frame_duration_s', 0.16, 's', 'Length of each analysis frame', 1e-3, 60.0),
-        ParamSpec(
-            'update_period_s', 0.16, 's', 'Time between published values (frame hop)', 1e-3, 60.0
-        ),
-        ParamSpec(
-            'band_split_hz', 3000.0, 'Hz', 'Edge between rms1 (below) and rms2 (above)', 1.0, 1e6
-        ),
-        ParamSpec(
-            'extra_bands_hz',
-            [3000.0, 8000.0],
-            'Hz',
-            'Further bands as flat [low, high, ...] pairs, published as band_<low>_<high>',
-            0.0,
-            1e6,
-        ),
-        ParamSpec('window', 'hann', '', 'Analysis window', choices=('hann', 'rect')),
-        ParamSpec(
-            'a_weighted_channels', ['mic'], '', 'Channels (in Pa) that also get the dBA level'
-        ),
-        ParamSpec('exclude_channels', ['tach'], '', 'Channels not analysed'),
-    ]
-)
+SPECS = BAND_RMS_SPECS
 
 
 def value_names(bands: Sequence[Band], unit: str, a_weighted: bool) -> list[str]:

@@ -18,125 +18,21 @@ from rclpy.time import Time
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
-from gerotor_ros.core.detect import AlarmRule, Level, RuleConfig, SensorCheck, Transition
-from gerotor_ros.core.params import ParamSet, ParamSpec
+from gerotor_ros.core.detect import AlarmRule, Level, SensorCheck, Transition
 from gerotor_ros.core.stream import StreamInfo
 from gerotor_ros.ros import qos
 from gerotor_ros.ros.frames import stamp_to_ns
 from gerotor_ros.ros.node import GerotorNode, run_node
 from gerotor_ros.ros.stream_input import StreamInput
+from gerotor_ros.specs import DETECTOR_SPECS, RULES, rule_config
 
-RULES = ('cavitation', 'backlash_impact')
-_DEFAULTS: dict[str, dict[str, Any]] = {
-    # Bubble collapses are chamber-locked: the f_p line of the 3-8 kHz envelope (m/s^2).
-    'cavitation': dict(
-        indicator='envelope_pump_line', unit='m_s2', alert=110.0, danger=220.0, min_speed=1500.0
-    ),
-    # Backlash impacts make the housing signal impulsive: frame kurtosis (3 for Gaussian).
-    'backlash_impact': dict(indicator='kurtosis', unit='', alert=5.0, danger=9.0, min_speed=0.0),
-}
-
-
-def _rule_specs(rule: str) -> list[ParamSpec]:
-    d = _DEFAULTS[rule]
-    return [
-        ParamSpec(
-            f'{rule}.indicator',
-            d['indicator'],
-            '',
-            f'Feature of monitor/<channel> watched by the {rule} rule',
-        ),
-        ParamSpec(f'{rule}.alert', d['alert'], d['unit'], 'Alert (WARN) threshold', 0.0, 1e9),
-        ParamSpec(f'{rule}.danger', d['danger'], d['unit'], 'Danger (ERROR) threshold', 0.0, 1e9),
-        ParamSpec(
-            f'{rule}.hysteresis',
-            0.2,
-            '',
-            'Fraction below a threshold needed to leave its level',
-            0.0,
-            0.95,
-        ),
-        ParamSpec(
-            f'{rule}.enter_delay_s',
-            0.6,
-            's',
-            'Time a higher level must persist before it is entered',
-            0.0,
-            3600.0,
-        ),
-        ParamSpec(
-            f'{rule}.leave_delay_s',
-            2.0,
-            's',
-            'Time a lower level must persist before it is entered',
-            0.0,
-            3600.0,
-        ),
-        ParamSpec(
-            f'{rule}.min_speed_rpm',
-            d['min_speed'],
-            'rpm',
-            'Rule active from this input speed',
-            0.0,
-            1e5,
-        ),
-        ParamSpec(
-            f'{rule}.max_speed_rpm',
-            100000.0,
-            'rpm',
-            'Rule active up to this input speed',
-            0.0,
-            1e5,
-        ),
-        ParamSpec(f'{rule}.latch', False, '', 'Alarms stay until acknowledged'),
-        ParamSpec(
-            f'{rule}.baseline_s',
-            0.0,
-            's',
-            'Learn a per-speed baseline for this long; thresholds become ratios (0 = off)',
-            0.0,
-            1e6,
-        ),
-    ]
-
-
-SPECS = ParamSet(
-    [
-        ParamSpec('channel', 'accel_x', '', 'Channel whose features the rules watch'),
-        ParamSpec('stale_after_s', 1.0, 's', 'No frames (or features) for this long turns statuses STALE', 0.05, 3600.0),
-        ParamSpec('flat_threshold', 1e-6, '', 'Peak-to-peak below which a block is a flat line (channel units)', 0.0, 1e9),
-        ParamSpec('clip_level', 1e6, '', 'Absolute value at which a sample counts as clipped (channel units)', 0.0, 1e12),
-        ParamSpec('fault_blocks', 3, '', 'Consecutive bad blocks before a sensor fault', 1, 100000),
-        *[spec for rule in RULES for spec in _rule_specs(rule)],
-    ]
-)  # fmt: skip
-
-
-def rule_config(rule: str, values: dict[str, Any]) -> RuleConfig:
-    """Return the RuleConfig of ``rule`` from validated node parameters."""
-    v = SPECS.section(values, rule)
-    return RuleConfig(
-        name=f'gerotor/{rule}',
-        indicator=v['indicator'],
-        unit=str(_DEFAULTS[rule]['unit'])
-        if v['indicator'] == _DEFAULTS[rule]['indicator']
-        else '',
-        alert=v['alert'],
-        danger=v['danger'],
-        hysteresis=v['hysteresis'],
-        enter_delay_s=v['enter_delay_s'],
-        leave_delay_s=v['leave_delay_s'],
-        min_speed_rpm=v['min_speed_rpm'],
-        max_speed_rpm=v['max_speed_rpm'],
-        latch=v['latch'],
-        baseline_s=v['baseline_s'],
-    )
+SPECS = DETECTOR_SPECS
 
 
 class DetectorNode(GerotorNode):
     """Adapter: features -> :class:`AlarmRule` per rule; frames -> :class:`SensorCheck`."""
 
-    SPECS = SPECS
+    SPECS = DETECTOR_SPECS
 
     def __init__(self) -> None:
         super().__init__('detector')

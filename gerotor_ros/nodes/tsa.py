@@ -18,38 +18,16 @@ from gerotor_ros.core.monitor import (
     AngleSource,
     ChannelMonitor,
     FrameFeatures,
-    MonitorConfig,
     TsaFeatures,
 )
-from gerotor_ros.core.params import ParamSet, ParamSpec
 from gerotor_ros.core.stream import StreamInfo
 from gerotor_ros.ros import qos
 from gerotor_ros.ros.frames import frames_message, ns_to_stamp, stamp_to_ns
 from gerotor_ros.ros.node import GerotorNode, run_node
 from gerotor_ros.ros.stream_input import StreamInput
+from gerotor_ros.specs import TSA_SPECS, monitor_config
 
-SPECS = ParamSet(
-    [
-        ParamSpec('channels', ['accel_x', 'accel_y', 'mic'], '', 'Channels to monitor (others are ignored)'),
-        ParamSpec('angle_source', 'tach', '', 'Input-shaft angle from the tach channel or encoder/joint_states', choices=('tach', 'encoder')),
-        ParamSpec('tach_channel', 'tach', '', 'Name of the tach channel in daq/frames'),
-        ParamSpec('pulses_per_rev', 1, '', 'Tach pulses per input revolution', 1, 10000),
-        ParamSpec('tach_low_v', 1.5, 'V', 'Tach trigger re-arm level', -100.0, 100.0),
-        ParamSpec('tach_high_v', 3.5, 'V', 'Tach trigger level', -100.0, 100.0),
-        ParamSpec('teeth', [36, 31, 24], '', 'Teeth of input, idle and output gear (daq/info gear_teeth wins)', 6, 400),
-        ParamSpec('rotor_lobes', 4, '', 'Lobes of the gerotor inner rotor (daq/info rotor_lobes wins)', 1, 20),
-        ParamSpec('samples_per_rev', 1024, '', 'Angle-domain samples per shaft revolution', 64, 16384),
-        ParamSpec('tsa_revs', 16, '', 'Revolutions per TSA record (memory in exponential mode)', 1, 100000),
-        ParamSpec('tsa_mode', 'block', '', 'TSA form', choices=('block', 'running', 'exponential')),
-        ParamSpec('min_speed_rpm', 600.0, 'rpm', 'Lowest input speed the anti-alias filters are designed for', 10.0, 20000.0),
-        ParamSpec('frame_s', 0.32, 's', 'Length of the feature frames', 0.01, 60.0),
-        ParamSpec('band_split_hz', 3000.0, 'Hz', 'Edge between rms1 and rms2', 1.0, 1e6),
-        ParamSpec('band_high_hz', 10000.0, 'Hz', 'Upper edge of rms and rms2', 10.0, 1e6),
-        ParamSpec('sidebands', 0, '', 'Pump sidebands each side of a mesh harmonic in rms0', 0, 20),
-        ParamSpec('publish_waveforms', True, '', 'Publish TSA waveforms and order spectra'),
-    ]
-)  # fmt: skip
-
+SPECS = TSA_SPECS
 SHAFTS = ('input', 'idle', 'output')
 
 
@@ -66,7 +44,7 @@ def named_values(values: dict[str, float], stamp_ns: int, frame_id: str) -> Join
 class TsaNode(GerotorNode):
     """Adapter: daq/frames (+ encoder) -> :class:`ChannelMonitor` per channel -> features."""
 
-    SPECS = SPECS
+    SPECS = TSA_SPECS
 
     def __init__(self) -> None:
         super().__init__('tsa')
@@ -95,19 +73,7 @@ class TsaNode(GerotorNode):
 
     def _restart(self, info: StreamInfo) -> None:
         p = self.params
-        teeth = info.extra.get('gear_teeth', p['teeth'])
-        config = MonitorConfig(
-            teeth=tuple(int(z) for z in teeth),  # type: ignore[arg-type]
-            rotor_lobes=int(info.extra.get('rotor_lobes', p['rotor_lobes'])),
-            samples_per_rev=p['samples_per_rev'],
-            tsa_revs=p['tsa_revs'],
-            tsa_mode=p['tsa_mode'],
-            min_speed_rpm=p['min_speed_rpm'],
-            frame_s=p['frame_s'],
-            band_split_hz=p['band_split_hz'],
-            band_high_hz=p['band_high_hz'],
-            sidebands=p['sidebands'],
-        )
+        config = monitor_config(p, info)
         fs = info.sample_rate_hz
         self.angle = AngleSource(
             fs, p['pulses_per_rev'], low_v=p['tach_low_v'], high_v=p['tach_high_v']

@@ -1,0 +1,284 @@
+"""Write and read rosbag2 bags (MCAP by default, sqlite3 on request) with rosbags.
+
+Reading is a time-ordered stream of (topic, msgtype, timestamp_ns, raw CDR) that never loads
+a bag whole. A bag directory without ``metadata.yaml`` (its writer was killed) is read from
+its MCAP file up to the last complete record, with a warning.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from gerotor_ros.bag.errors import BagError
+
+TYPESTORE_NAME = 'ros2_kilted'
+
+
+def typestore() -> Any:
+    """Return the rosbags typestore of the standard ROS 2 messages."""
+    from rosbags.typesys import Stores, get_typestore
+
+    return get_typestore(Stores(TYPESTORE_NAME))
+
+
+@dataclass
+class RawMessage:
+    """One serialized message of a bag."""
+
+    topic: str
+    msgtype: str
+    timestamp_ns: int
+    data: bytes | memoryview
+
+
+def _latched_qos() -> Any:
+    """Return the offered QoS of a latched topic, so players re-offer transient local."""
+    from rosbags.interfaces import (
+        Qos,
+        QosDurability,
+        QosHistory,
+        QosLiveliness,
+        QosReliability,
+        QosTime,
+    )
+
+    zero = QosTime(0, 0)
+    return Qos(QosHistory.KEEP_LAST, 1, QosReliability.RELIABLE, QosDurability.TRANSIENT_LOCAL,
+               zero, zero, QosLiveliness.AUTOMATIC, zero, False)  # fmt: skip
+
+
+class BagWriter:
+    """Write serialized messages to a rosbag2 directory, splitting by size or duration.
+
+    Parameters
+    ----------
+    path : Path
+        Bag directory to create (split parts are ``path``, ``path_1``, ``path_2``, ...).
+    storage : str
+        ``'mcap'`` (default) or ``'sqlite3'``.
+    split_size_bytes, split_duration_s : float
+        Start a new part when either is reached (0 = never).
+    """
+
+    def __init__(
+        self,
+        path: Path,
+        storage: str = 'mcap',
+        split_size_bytes: float = 0,
+        split_duration_s: float = 0,
+    ) -> None:
+        from rosbags.rosbag2 import StoragePlugin
+
+        if storage not in ('mcap', 'sqlite3'):
+            raise BagError(f'unknown bag storage {storage!r}; use mcap or sqlite3')
+        self.base = Path(path)
+        self.plugin = StoragePlugin.MCAP if storage == 'mcap' else StoragePlugin.SQLITE3
+        self.split_size = split_size_bytes
+        self.split_duration_ns = split_duration_s * 1e9
+        self.parts: list[Path] = []
+        self.counts: dict[str, int] = {}
+        self._types: dict[str, str] = {}
+        self._latched: set[str] = set()
+        self._store = typestore()
+        self._writer: Any = None
+        self._open_part()
+
+    def _open_part(self) -> None:
+        from rosbags.rosbag2 import Writer
+
+        path = (
+            self.base
+            if not self.parts
+            else self.base.with_name(f'{self.base.name}_{len(self.parts)}')
+        )
+        if path.exists():
+            raise BagError(f'bag {path} exists already; choose another output')
+        self._writer = Writer(path, version=8, storage_plugin=self.plugin)
+        self._writer.open()
+        self.parts.append(path)
+        self._connections: dict[str, Any] = {}
+        self._bytes = 0
+        self._first_ns: int | None = None
+        self._last: dict[str, RawMessage] = {}
+
+    def add_topic(self, topic: str, msgtype: str, latched: bool = False) -> None:
+        """Declare a topic (its type must be in the ROS 2 typestore)."""
+        if msgtype not in self._store.types:
+            raise BagError(f'topic {topic}: message type {msgtype} is unknown to the typestore')
+        self._types[topic] = msgtype
+        if latched:
+            self._latched.add(topic)
+
+    def _connection(self, topic: str) -> Any:
+        if topic not in self._connections:
+            qos = [_latched_qos()] if topic in self._latched else []
+            self._connections[topic] = self._writer.add_connection(
+                topic, self._types[topic], typestore=self._store, offered_qos_profiles=qos
+            )
+        return self._connections[topic]
+
+    def write(self, topic: str, timestamp_ns: int, data: bytes | memoryview) -> None:
+        """Write one serialized message (CDR with its encapsulation header)."""
+        if topic not in self._types:
+            raise BagError(f'topic {topic} was not declared with add_topic')
+        if self._first_ns is None:
+            self._first_ns = timestamp_ns
+        over_size = self.split_size and self._bytes >= self.split_size
+        over_time = (
+            self.split_duration_ns and timestamp_ns - self._first_ns >= self.split_duration_ns
+        )
+        if over_size or over_time:
+            self._writer.close()
+            latched = [m for t, m in self._last.items() if t in self._latched]
+            self._open_part()
+            for msg in latched:  # every part is self-contained: repeat the latched messages
+                self._writer.write(self._connection(msg.topic), timestamp_ns, msg.data)
+            self._first_ns = timestamp_ns
+        self._writer.write(self._connection(topic), timestamp_ns, data)
+        self._bytes += len(data)
+        self.counts[topic] = self.counts.get(topic, 0) + 1
+        if topic in self._latched:
+            self._last[topic] = RawMessage(topic, self._types[topic], timestamp_ns, bytes(data))
+
+    def close(self) -> None:
+        """Finish the current part (writes metadata.yaml)."""
+        if self._writer is not None:
+            self._writer.close()
+            self._writer = None
+
+
+def bag_parts(path: Path) -> list[Path]:
+    """Return the parts of a (possibly split) bag: ``path`` and ``path_1``, ``path_2``, ..."""
+    path = Path(path)
+    if not path.exists():
+        raise BagError(f'no bag at {path}')
+    parts = [path]
+    k = 1
+    while path.with_name(f'{path.name}_{k}').exists():
+        parts.append(path.with_name(f'{path.name}_{k}'))
+        k += 1
+    return parts
+
+
+@dataclass
+class BagContents:
+    """What a bag holds: topics with types and counts, time range, problems met while reading."""
+
+    topics: dict[str, str] = field(default_factory=dict)
+    counts: dict[str, int] = field(default_factory=dict)
+    start_ns: int | None = None
+    end_ns: int | None = None
+    problems: list[str] = field(default_factory=list)
+
+    @property
+    def duration_s(self) -> float:
+        """Return the time between first and last message (s)."""
+        if self.start_ns is None or self.end_ns is None:
+            return 0.0
+        return (self.end_ns - self.start_ns) * 1e-9
+
+
+def _read_recovered_mcap(part: Path, contents: BagContents) -> Iterator[RawMessage]:
+    from mcap.exceptions import McapError
+    from mcap.records import Channel, Message, Schema
+    from mcap.stream_reader import StreamReader
+
+    files = sorted(part.glob('*.mcap'))
+    if not files:
+        raise BagError(f'{part} has neither metadata.yaml nor an MCAP file: not a bag')
+    contents.problems.append(
+        f'{part} has no metadata.yaml (the recorder was killed?): read from {files[0].name} '
+        'up to its last complete record'
+    )
+    schemas: dict[int, str] = {}
+    channels: dict[int, tuple[str, str]] = {}
+    with files[0].open('rb') as handle:
+        reader = StreamReader(handle, skip_magic=False, emit_chunks=False)
+        try:
+            for record in reader.records:
+                if isinstance(record, Schema):
+                    schemas[record.id] = record.name
+                elif isinstance(record, Channel):
+                    channels[record.id] = (record.topic, schemas.get(record.schema_id, ''))
+                elif isinstance(record, Message) and record.channel_id in channels:
+                    topic, msgtype = channels[record.channel_id]
+                    yield RawMessage(topic, msgtype, record.log_time, record.data)
+        except (McapError, EOFError, ValueError, OSError) as exc:
+            contents.problems.append(
+                f'{files[0].name} ends in an incomplete record ({type(exc).__name__}); '
+                'the rest is ignored'
+            )
+
+
+def read_messages(
+    path: Path, topics: Sequence[str] | None = None, contents: BagContents | None = None
+) -> Iterator[RawMessage]:
+    """Yield the messages of a bag (all parts) in time order, optionally only ``topics``.
+
+    ``contents`` (if given) is filled while reading: topics, counts, time range, problems.
+
+    Raises
+    ------
+    BagError
+        If the path is not a bag.
+    """
+    from rosbags.rosbag2 import Reader
+    from rosbags.rosbag2.errors import ReaderError
+
+    contents = contents if contents is not None else BagContents()
+    for part in bag_parts(path):
+        if not (part / 'metadata.yaml').exists():
+            stream: Iterator[RawMessage] = _read_recovered_mcap(part, contents)
+        else:
+            stream = _read_part(part, topics, contents, Reader, ReaderError)
+        for msg in stream:
+            if topics is not None and msg.topic not in topics:
+                continue
+            contents.topics.setdefault(msg.topic, msg.msgtype)
+            contents.counts[msg.topic] = contents.counts.get(msg.topic, 0) + 1
+            if contents.start_ns is None or msg.timestamp_ns < contents.start_ns:
+                contents.start_ns = msg.timestamp_ns
+            if contents.end_ns is None or msg.timestamp_ns > contents.end_ns:
+                contents.end_ns = msg.timestamp_ns
+            yield msg
+
+
+def _read_part(
+    part: Path,
+    topics: Sequence[str] | None,
+    contents: BagContents,
+    reader_cls: Any,
+    error_cls: Any,
+) -> Iterator[RawMessage]:
+    try:
+        with reader_cls(part) as reader:
+            conns = [c for c in reader.connections if topics is None or c.topic in topics]
+            try:
+                for conn, timestamp, data in reader.messages(connections=conns):
+                    yield RawMessage(conn.topic, conn.msgtype, timestamp, data)
+            except Exception as exc:  # a truncated storage file surfaces as various errors
+                contents.problems.append(f'{part}: reading stopped early: {exc}')
+    except error_cls as exc:
+        raise BagError(f'cannot open bag {part}: {exc}') from None
+
+
+def deserialize(msg: RawMessage, store: Any | None = None) -> Any:
+    """Return the rosbags message object of a raw message.
+
+    Raises
+    ------
+    BagError
+        If the type is unknown or the bytes do not decode.
+    """
+    store = store if store is not None else typestore()
+    if msg.msgtype not in store.types:
+        raise BagError(f'topic {msg.topic}: unknown message type {msg.msgtype!r}')
+    try:
+        return store.deserialize_cdr(bytes(msg.data), msg.msgtype)
+    except Exception as exc:
+        raise BagError(
+            f'topic {msg.topic}: message at {msg.timestamp_ns} ns does not decode: {exc}'
+        ) from None

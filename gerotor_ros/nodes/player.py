@@ -1,0 +1,128 @@
+"""``player`` node: republish a bag with its original timing.
+
+Publishes every recorded topic (serialized, no decoding) at the pace of the bag's receive
+timestamps times ``rate``, from ``start_offset_s``, optionally looping, and optionally
+``/clock`` so that ``use_sim_time`` nodes run on bag time.
+"""
+
+from __future__ import annotations
+
+import fnmatch
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+from rclpy.clock import Clock, ClockType  # type: ignore[attr-defined]
+from rosgraph_msgs.msg import Clock as ClockMsg
+
+from gerotor_ros.bag.errors import BagError
+from gerotor_ros.bag.store import RawMessage, read_messages
+from gerotor_ros.core.errors import ParameterError
+from gerotor_ros.core.params import ParamSet, ParamSpec
+from gerotor_ros.ros import qos
+from gerotor_ros.ros.frames import ns_to_stamp
+from gerotor_ros.ros.node import GerotorNode, NodeFinishedError, run_node
+from gerotor_ros.topics import LATCHED_TOPICS
+
+SPECS = ParamSet(
+    [
+        ParamSpec('bag', 'bags/gerotor', '', 'Bag directory to play'),
+        ParamSpec('rate', 1.0, '', 'Playback speed relative to the recording', 0.01, 1000.0),
+        ParamSpec(
+            'start_offset_s', 0.0, 's', 'Skip this much of the bag from its start', 0.0, 1e7
+        ),
+        ParamSpec('loop', False, '', 'Start again at the end'),
+        ParamSpec('publish_clock', False, '', 'Publish /clock with the bag time'),
+        ParamSpec('topics', ['*'], '', 'Topics to play (fnmatch patterns)'),
+    ]
+)
+
+
+class PlayerNode(GerotorNode):
+    """Adapter: :func:`read_messages` -> serialized publish, paced on the steady clock."""
+
+    SPECS = SPECS
+
+    def __init__(self) -> None:
+        super().__init__('player')
+        path = Path(self.params['bag'])
+        if not path.exists():
+            raise ParameterError(f'parameter bag: no bag at {path}')
+        self.path = path
+        self.pubs: dict[str, Any] = {}
+        self.clock_pub = (
+            self.create_publisher(ClockMsg, '/clock', 10) if self.params['publish_clock'] else None
+        )
+        self.played = 0
+        self.loops = 0
+        self._restart()
+        self.create_timer(0.002, self._tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    def _restart(self) -> None:
+        patterns = self.params['topics']
+        self._stream: Iterator[RawMessage] = (
+            m
+            for m in read_messages(self.path)
+            if any(fnmatch.fnmatchcase(m.topic, p) for p in patterns)
+        )
+        self._pending: RawMessage | None = None
+        self._bag_t0: int | None = None
+        self._wall_t0 = 0.0
+
+    def _publisher(self, msg: RawMessage) -> Any:
+        if msg.topic not in self.pubs:
+            module, _, name = msg.msgtype.replace('/msg/', '.msg.').rpartition('.')
+            msg_class = getattr(__import__(module, fromlist=[name]), name)
+            profile = qos.LATCHED if msg.topic in LATCHED_TOPICS else qos.STREAM
+            self.pubs[msg.topic] = self.create_publisher(msg_class, msg.topic, profile)
+        return self.pubs[msg.topic]
+
+    def _next(self) -> RawMessage | None:
+        try:
+            return next(self._stream)
+        except StopIteration:
+            return None
+        except BagError as exc:
+            self.report_error(f'bag unreadable: {exc}', 'bad bag')
+            return None
+
+    def _tick(self) -> None:
+        offset_ns = self.params['start_offset_s'] * 1e9
+        for _ in range(500):
+            msg = self._pending or self._next()
+            self._pending = None
+            if msg is None:
+                if self.params['loop'] and self.played:
+                    self.loops += 1
+                    self._restart()
+                    return
+                raise NodeFinishedError(f'played {self.played} messages from {self.path}')
+            if self._bag_t0 is None:
+                self._bag_t0 = msg.timestamp_ns
+                self._wall_t0 = time.monotonic()
+            rel = msg.timestamp_ns - self._bag_t0 - offset_ns
+            if rel < 0 and msg.topic not in LATCHED_TOPICS:
+                continue  # before the start offset (latched descriptions are always sent)
+            due = max(rel, 0) * 1e-9 / self.params['rate']
+            if time.monotonic() - self._wall_t0 < due:
+                self._pending = msg
+                return
+            self._publisher(msg).publish(bytes(msg.data))
+            self.played += 1
+            if self.clock_pub is not None:
+                self.clock_pub.publish(ClockMsg(clock=ns_to_stamp(msg.timestamp_ns)))
+
+    def node_status(self) -> tuple[str, str, dict[str, Any]]:
+        level, message, values = super().node_status()
+        values.update(played=self.played, loops=self.loops)
+        return level, message, values
+
+
+def main(args: list[str] | None = None) -> int:
+    """Run the player node (console script)."""
+    return run_node(PlayerNode, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
