@@ -71,19 +71,34 @@ def _node_command(node: str, scenario: Path | None, extra: list[str]) -> list[st
 
 
 def start_graph(
-    scenario: str | None, log_dir: Path, sim_args: list[str]
+    scenario: str | None, log_dir: Path, sim_args: list[str], record: Path | None = None
 ) -> dict[str, subprocess.Popen[bytes]]:
-    """Start every node of the graph with its log files in ``log_dir``."""
+    """Start the monitors (and the recorder) with their log files in ``log_dir``.
+
+    The source (sim_rig) is started by :func:`start_source` once these are up, so that no
+    subscriber misses the first frames.
+    """
     log_dir.mkdir(parents=True, exist_ok=True)
     path = scenario_file(scenario) if scenario else None
     procs = {}
-    for node in NODES:
-        extra = sim_args if node == 'sim_rig' else []
+    for node in NODES[1:] + (('recorder',) if record is not None else ()):
+        extra = ['-p', f'output:={record}'] if node == 'recorder' else []
         log = (log_dir / f'{node}.log').open('wb')
         procs[node] = subprocess.Popen(
             _node_command(node, path, extra), stdout=log, stderr=subprocess.STDOUT
         )
     return procs
+
+
+def start_source(
+    scenario: str | None, log_dir: Path, sim_args: list[str]
+) -> subprocess.Popen[bytes]:
+    """Start sim_rig with the scenario."""
+    path = scenario_file(scenario) if scenario else None
+    log = (log_dir / 'sim_rig.log').open('wb')
+    return subprocess.Popen(
+        _node_command('sim_rig', path, sim_args), stdout=log, stderr=subprocess.STDOUT
+    )
 
 
 def stop_graph(procs: dict[str, subprocess.Popen[bytes]], timeout: float = 10.0) -> dict[str, int]:
@@ -108,6 +123,7 @@ def run_up(
     duration_s: float | None,
     rate_factor: float,
     stream: TextIO = sys.stdout,
+    record: Path | None = None,
 ) -> RigStatus:
     """Run the graph until Ctrl-C or the end of ``duration_s`` simulated seconds."""
     import rclpy
@@ -122,13 +138,23 @@ def run_up(
     if duration_s:
         sim_args += ['-p', f'duration_s:={duration_s}']
     status = RigStatus()
-    procs = start_graph(scenario, out / 'logs', sim_args)
+    procs = start_graph(scenario, out / 'logs', sim_args, record)
     context = rclpy.Context()
     rclpy.init(context=context)
     node = rclpy.create_node('gerotor_up', context=context)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)
     start = time.monotonic()
+    # Wait until every monitor (and the recorder) is on the graph, then start the source.
+    wanted = {f'/gerotor/{n}' for n in procs}
+    deadline = time.monotonic() + 30.0
+    while time.monotonic() < deadline:
+        executor.spin_once(timeout_sec=0.1)
+        names = {ns.rstrip('/') + '/' + n for n, ns in node.get_node_names_and_namespaces()}
+        if wanted <= names:
+            break
+    executor.spin_once(timeout_sec=0.5)
+    procs = {'sim_rig': start_source(scenario, out / 'logs', sim_args), **procs}
 
     def on_diag(msg: Any) -> None:
         for s in msg.status:

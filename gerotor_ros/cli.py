@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import json
 import sys
+import time
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -100,10 +102,55 @@ def _cmd_model_sweep(args: argparse.Namespace) -> int:
 def _cmd_up(args: argparse.Namespace) -> int:
     from gerotor_ros.bringup import run_up
 
-    status = run_up(args.scenario, Path(args.out), args.duration, args.rate_factor)
+    record = Path(args.record) if args.record else None
+    status = run_up(args.scenario, Path(args.out), args.duration, args.rate_factor, record=record)
     raised = [a for a in status.alerts if a.level in ('WARN', 'ERROR')]
     logs = Path(args.out) / 'logs'
     print(f'{len(raised)} alert level change(s) to WARN/ERROR; node logs in {logs}')
+    if record is not None:
+        print(f'bag: {record}')
+    return 0
+
+
+def _cmd_bag_info(args: argparse.Namespace) -> int:
+    from gerotor_ros.bag.info import bag_info, format_info
+
+    summary = bag_info(Path(args.bag))
+    print(json.dumps(summary, indent=2) if args.json else format_info(summary))
+    return 1 if summary['problems'] and not summary['topics'] else 0
+
+
+def _cmd_replay(args: argparse.Namespace) -> int:
+    from gerotor_ros.bag.replay import operating_point, replay_bag, simulate
+    from gerotor_ros.bag.report import build_report, write_report
+
+    start = time.monotonic()
+
+    def progress(done_s: float, total_s: float) -> None:
+        rate = done_s / max(time.monotonic() - start, 1e-9)
+        print(
+            f'\rreplay: {done_s:7.1f} s of data ({rate:5.1f}x real time)',
+            end='',
+            file=sys.stderr,
+            flush=True,
+        )
+
+    bag = Path(args.bag)
+    measured, contents = replay_bag(bag, progress)
+    print(file=sys.stderr)
+    op = operating_point(measured)
+    model = None
+    if args.model_seconds > 0:
+        print(
+            f'model at {op["input_speed_rpm"]:.0f} rpm for {args.model_seconds:g} s...',
+            file=sys.stderr,
+        )
+        model = simulate(measured.info, op['input_speed_rpm'], args.model_seconds)
+    document = build_report(bag, measured, contents, op, model, args.model_seconds)
+    page = write_report(document, measured, model, Path(args.out))
+    for problem in contents.problems:
+        print(f'warning: {problem}', file=sys.stderr)
+    print(f'report: {page} (+ report.json, spectra.png, tsa.png, timeline.png)')
     return 0
 
 
@@ -161,7 +208,23 @@ def build_parser() -> argparse.ArgumentParser:
         '--rate-factor', type=float, default=1.0, help='simulation speed relative to real time'
     )
     up.add_argument('--out', default='out/up', help='directory for the node logs')
+    up.add_argument('--record', metavar='BAG', help='also record the run into this bag directory')
     up.set_defaults(func=_cmd_up)
+
+    bag = sub.add_parser('bag', help='bag tools')
+    bag_sub = bag.add_subparsers(dest='bag_command', required=True)
+    info = bag_sub.add_parser('info', help='topics, counts, duration, stream description, gaps')
+    info.add_argument('bag')
+    info.add_argument('--json', action='store_true', help='machine-readable output')
+    info.set_defaults(func=_cmd_bag_info)
+
+    replay = sub.add_parser('replay', help='replay a bag offline against the model: report')
+    replay.add_argument('bag')
+    replay.add_argument('--out', required=True, help='report directory')
+    replay.add_argument(
+        '--model-seconds', type=float, default=4.0, help='simulated seconds (0 = no model)'
+    )
+    replay.set_defaults(func=_cmd_replay)
     return parser
 
 

@@ -1,0 +1,221 @@
+"""The replay report: report.json (stable schema), PNG figures and a self-contained HTML page."""
+
+from __future__ import annotations
+
+import base64
+import html
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from gerotor_ros.bag.replay import PipelineResult
+from gerotor_ros.bag.store import BagContents
+
+SCHEMA_VERSION = 1
+COMPARED = ('rms_overall', 'rms0', 'rms1', 'rms2', 'mesh_h1', 'mesh_h2', 'mesh_h3', 'dba')
+
+
+def _clean(value: Any) -> Any:
+    """Return ``value`` with NaN/inf replaced by None (valid JSON)."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {k: _clean(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_clean(v) for v in value]
+    if isinstance(value, np.floating):
+        return _clean(float(value))
+    if isinstance(value, np.integer):
+        return int(value)
+    return value
+
+
+def build_report(bag: Path, measured: PipelineResult, contents: BagContents, op: dict[str, Any],
+                 model: PipelineResult | None, model_seconds: float) -> dict[str, Any]:  # fmt: skip
+    """Return the report.json document."""
+    channels = {name: ch.summary() for name, ch in measured.channels.items()}
+    model_channels = {name: ch.summary() for name, ch in model.channels.items()} if model else {}
+    comparison: dict[str, Any] = {}
+    for name, values in channels.items():
+        sim = model_channels.get(name)
+        if not sim:
+            continue
+        comparison[name] = {}
+        for key in COMPARED:
+            a, b = values.get(key), sim.get(key)
+            if a is None or b is None:
+                continue
+            ratio = a / b if key != 'dba' and b else None
+            comparison[name][key] = {'measured': a, 'model': b, 'measured_over_model': ratio}
+    document = {
+        'schema_version': SCHEMA_VERSION,
+        'bag': str(bag),
+        'duration_s': measured.duration_s,
+        'stream': {
+            'sample_rate_hz': measured.info.sample_rate_hz,
+            'block_size': measured.info.block_size,
+            'channels': [{'name': c.name, 'unit': c.unit} for c in measured.info.channels],
+            'source': measured.info.source,
+            'blocks': measured.blocks,
+        },
+        'topics': contents.counts,
+        'operating_point': op,
+        'channels': channels,
+        'model': {
+            'seconds': model_seconds,
+            'input_speed_rpm': op['input_speed_rpm'],
+            'parameters': measured.info.extra.get('model'),
+            'channels': model_channels,
+        },
+        'comparison': comparison,
+        'alerts': measured.alerts,
+        'gaps': measured.gaps,
+        'problems': contents.problems,
+    }
+    return _clean(document)  # type: ignore[no-any-return]
+
+
+def _figures(measured: PipelineResult, model: PipelineResult | None, out: Path) -> list[Path]:
+    import matplotlib
+
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+
+    paths = []
+    vib = [n for n in measured.channels if n != 'mic'] or list(measured.channels)
+    name = vib[0]
+    m = measured.channels[name]
+    fig, ax = plt.subplots(figsize=(10, 4))
+    if m.power is not None and m.freqs is not None:
+        ax.semilogy(
+            m.freqs / 1e3, np.sqrt(2 * m.power / max(m.spectra, 1)), label='measured (bag)'
+        )
+    if model and name in model.channels and model.channels[name].power is not None:
+        s = model.channels[name]
+        ax.semilogy(
+            s.freqs / 1e3, np.sqrt(2 * s.power / max(s.spectra, 1)), label='model', alpha=0.7
+        )  # type: ignore[operator]
+    ax.set(
+        xlabel='frequency (kHz)',
+        ylabel=f'{name} amplitude',
+        title=f'{name} spectrum: bag vs model',
+        xlim=(0, 12),
+    )
+    ax.legend()
+    fig.tight_layout()
+    paths.append(out / 'spectra.png')
+    fig.savefig(paths[-1], dpi=100)
+    plt.close(fig)
+
+    fig, axes = plt.subplots(1, 3, figsize=(13, 3.8))
+    for ax, shaft in zip(axes, ('input', 'idle', 'output')):
+        rec = m.tsa.get(shaft)
+        if rec is not None:
+            ax.plot(
+                np.linspace(0, 360, rec.tsa.size, endpoint=False),
+                rec.tsa,
+                label=f'bag (N={rec.n_averages})',
+            )
+        if model and name in model.channels and shaft in model.channels[name].tsa:
+            srec = model.channels[name].tsa[shaft]
+            ax.plot(
+                np.linspace(0, 360, srec.tsa.size, endpoint=False),
+                srec.tsa,
+                label='model',
+                alpha=0.7,
+            )
+        ax.set(xlabel=f'{shaft} shaft angle (deg)', title=f'TSA {shaft}')
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    paths.append(out / 'tsa.png')
+    fig.savefig(paths[-1], dpi=100)
+    plt.close(fig)
+
+    fig, axes = plt.subplots(2, 1, figsize=(10, 5), sharex=True)
+    if measured.speeds:
+        axes[0].plot([s[0] for s in measured.speeds], [s[1] for s in measured.speeds])
+    axes[0].set(ylabel='input speed (rpm)', title='operating point and alerts (bag time)')
+    colors = {'WARN': 'tab:orange', 'ERROR': 'tab:red'}
+    names = sorted({a['name'] for a in measured.alerts}) or [
+        'gerotor/cavitation',
+        'gerotor/backlash_impact',
+    ]
+    for a in measured.alerts:
+        row = names.index(a['name'])
+        axes[1].barh(
+            row,
+            (a['end_s'] or measured.duration_s) - a['start_s'],
+            left=a['start_s'],
+            color=colors[a['level']],
+        )
+    for g in measured.gaps:
+        axes[1].axvspan(g['start_s'], g['start_s'] + g['missing_s'], color='grey', alpha=0.4)
+    axes[1].set(
+        yticks=range(len(names)),
+        yticklabels=names,
+        xlabel='time (s)',
+        xlim=(0, max(measured.duration_s, 1e-3)),
+    )
+    fig.tight_layout()
+    paths.append(out / 'timeline.png')
+    fig.savefig(paths[-1], dpi=100)
+    plt.close(fig)
+    return paths
+
+
+def _seconds(value: float | None) -> str:
+    return '' if value is None else f'{value:.2f}'
+
+
+def write_report(
+    document: dict[str, Any], measured: PipelineResult, model: PipelineResult | None, out: Path
+) -> Path:
+    """Write report.json, the figures and report.html into ``out``; return the HTML path."""
+    out.mkdir(parents=True, exist_ok=True)
+    (out / 'report.json').write_text(json.dumps(document, indent=2) + '\n')
+    figures = _figures(measured, model, out)
+    rows = []
+    for channel, values in document['comparison'].items():
+        for key, v in values.items():
+            ratio = (
+                f'{v["measured_over_model"]:.3g}' if v['measured_over_model'] is not None else '-'
+            )
+            rows.append(
+                f'<tr><td>{channel}</td><td>{key}</td><td>{v["measured"]:.4g}</td><td>{v["model"]:.4g}</td><td>{ratio}</td></tr>'
+            )
+    alerts = ''.join(
+        f'<tr><td>{html.escape(a["name"])}</td><td>{a["level"]}</td><td>{a["start_s"]:.2f}</td>'
+        f'<td>{_seconds(a["end_s"])}</td></tr>'
+        for a in document['alerts']
+    )
+    images = ''.join(
+        f'<h2>{html.escape(p.stem)}</h2><img alt="{p.stem}" src="data:image/png;base64,{base64.b64encode(p.read_bytes()).decode()}">'
+        for p in figures
+    )
+    op = document['operating_point']
+    problems = (
+        ''.join(f'<li>{html.escape(p)}</li>' for p in document['problems']) or '<li>none</li>'
+    )
+    page = f"""<!DOCTYPE html>
+<html lang="en"><head><meta charset="utf-8"><title>gerotor replay report</title>
+<style>body{{font-family:sans-serif;max-width:1100px;margin:auto}}table{{border-collapse:collapse}}
+td,th{{border:1px solid #ccc;padding:3px 8px}}img{{max-width:100%}}</style></head><body>
+<h1>Replay of {html.escape(document['bag'])}</h1>
+<p>{document['duration_s']:.1f} s, {document['stream']['sample_rate_hz']:g} Hz, channels
+{', '.join(c['name'] for c in document['stream']['channels'])} (source {document['stream']['source']}).
+Operating point: median input speed {op['input_speed_rpm']:.0f} rpm ({op['profile']},
+{op['min_speed_rpm']:.0f}-{op['max_speed_rpm']:.0f} rpm). Model simulated {document['model']['seconds']:g} s
+at {document['model']['input_speed_rpm']:.0f} rpm.</p>
+<h2>Measured and simulated</h2><table><tr><th>channel</th><th>value</th><th>bag</th><th>model</th><th>bag / model</th></tr>
+{''.join(rows)}</table>
+<h2>Alerts</h2><table><tr><th>status</th><th>level</th><th>start (s)</th><th>end (s)</th></tr>{alerts}</table>
+<h2>Problems met</h2><ul>{problems}</ul>
+{images}
+</body></html>
+"""
+    path = out / 'report.html'
+    path.write_text(page)
+    return path
