@@ -42,8 +42,13 @@ def bag_info(path: Path) -> dict[str, Any]:
             if info is not None:
                 block_ns = m.width / info.sample_rate_hz * 1e9
                 if expected is not None and stamp - expected > 0.5 * block_ns:
-                    gaps.append({'at_s': (expected - first) * 1e-9, 'missing_s': (stamp - expected) * 1e-9,
-                                 'missing_blocks': round((stamp - expected) / block_ns)})  # fmt: skip
+                    gaps.append(
+                        {
+                            'at_s': (expected - first) * 1e-9,
+                            'missing_s': (stamp - expected) * 1e-9,
+                            'missing_blocks': round((stamp - expected) / block_ns),
+                        }
+                    )
                 expected = stamp + round(block_ns)
     if not contents.topics:
         contents.problems.append('the bag holds no messages')
@@ -77,7 +82,8 @@ def format_info(summary: dict[str, Any]) -> str:
     if s:
         chans = ', '.join(f'{c["name"]} [{c["unit"]}]' for c in s['channels'])
         lines.append(
-            f'stream: {s["source"]}, {s["sample_rate_hz"]:g} Hz, blocks of {s["block_size"]}, {chans}'
+            f'stream: {s["source"]}, {s["sample_rate_hz"]:g} Hz, '
+            f'blocks of {s["block_size"]}, {chans}'
         )
         op = s.get('operating_point')
         if op:
@@ -85,7 +91,8 @@ def format_info(summary: dict[str, Any]) -> str:
     lines.append(f'frames: {summary["frames"]}, gaps: {len(summary["gaps"])}')
     for g in summary['gaps']:
         lines.append(
-            f'  gap at {g["at_s"]:.3f} s: {g["missing_s"] * 1e3:.1f} ms ({g["missing_blocks"]} block(s))'
+            f'  gap at {g["at_s"]:.3f} s: {g["missing_s"] * 1e3:.1f} ms '
+            f'({g["missing_blocks"]} block(s))'
         )
     for p in summary['problems']:
         lines.append(f'problem: {p}')

@@ -332,7 +332,8 @@ def replay_bag(
                 continue
             if names != pipe.info.channel_names:
                 contents.problems.append(
-                    f'frame at {stamp} ns has channels {names}, not {pipe.info.channel_names}: skipped'
+                    f'frame at {stamp} ns has channels {names}, '
+                    f'not {pipe.info.channel_names}: skipped'
                 )
                 continue
             feeder.add(stamp, block)
@@ -349,7 +350,8 @@ def replay_bag(
             contents.problems.append(f'topic {msg.topic}: unknown type {msg.msgtype}, ignored')
     if feeder is None:
         raise BagError(
-            f'{bag} has no {INFO}: its {contents.counts.get(FRAMES, 0)} frames cannot be interpreted'
+            f'{bag} has no {INFO}: its {contents.counts.get(FRAMES, 0)} frames '
+            'cannot be interpreted'
         )
     if early:
         contents.problems.append(f'{early} frame(s) before daq/info were skipped')
@@ -384,8 +386,9 @@ def simulate(info: StreamInfo, speed_rpm: float, seconds: float) -> PipelineResu
         ModelParams.from_mapping(model) if isinstance(model, dict) else ModelParams.from_mapping()
     )
     fs = info.sample_rate_hz
-    sensors = SensorParams(sample_rate_hz=fs if fs in (25600.0, 51200.0, 102400.0) else 51200.0,
-                           cavitation_enabled=bool(info.extra.get('cavitation_enabled', False)))  # fmt: skip
+    rate = fs if fs in (25600.0, 51200.0, 102400.0) else 51200.0
+    cavitation = bool(info.extra.get('cavitation_enabled', False))
+    sensors = SensorParams(sample_rate_hz=rate, cavitation_enabled=cavitation)
     names = [
         n for n in info.channel_names if n in ('accel_x', 'accel_y', 'accel_z', 'mic', 'tach')
     ]

@@ -93,11 +93,10 @@ def _figures(measured: PipelineResult, model: PipelineResult | None, out: Path) 
         ax.semilogy(
             m.freqs / 1e3, np.sqrt(2 * m.power / max(m.spectra, 1)), label='measured (bag)'
         )
-    if model and name in model.channels and model.channels[name].power is not None:
-        s = model.channels[name]
-        ax.semilogy(
-            s.freqs / 1e3, np.sqrt(2 * s.power / max(s.spectra, 1)), label='model', alpha=0.7
-        )  # type: ignore[operator]
+    sim = model.channels.get(name) if model else None
+    if sim is not None and sim.power is not None and sim.freqs is not None:
+        amplitude = np.sqrt(2 * sim.power / max(sim.spectra, 1))
+        ax.semilogy(sim.freqs / 1e3, amplitude, label='model', alpha=0.7)
     ax.set(
         xlabel='frequency (kHz)',
         ylabel=f'{name} amplitude',

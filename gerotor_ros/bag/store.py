@@ -189,10 +189,11 @@ def _read_recovered_mcap(part: Path, contents: BagContents) -> Iterator[RawMessa
     files = sorted(part.glob('*.mcap'))
     if not files:
         raise BagError(f'{part} has neither metadata.yaml nor an MCAP file: not a bag')
-    contents.problems.append(
-        f'{part} has no metadata.yaml (the recorder was killed?): read from {files[0].name} '
-        'up to its last complete record'
-    )
+    if not (part / 'metadata.yaml').exists():
+        contents.problems.append(
+            f'{part} has no metadata.yaml (the recorder was killed?): read from {files[0].name} '
+            'up to its last complete record'
+        )
     schemas: dict[int, str] = {}
     channels: dict[int, tuple[str, str]] = {}
     with files[0].open('rb') as handle:
@@ -254,15 +255,24 @@ def _read_part(
     error_cls: Any,
 ) -> Iterator[RawMessage]:
     try:
-        with reader_cls(part) as reader:
-            conns = [c for c in reader.connections if topics is None or c.topic in topics]
-            try:
-                for conn, timestamp, data in reader.messages(connections=conns):
-                    yield RawMessage(conn.topic, conn.msgtype, timestamp, data)
-            except Exception as exc:  # a truncated storage file surfaces as various errors
-                contents.problems.append(f'{part}: reading stopped early: {exc}')
+        reader = reader_cls(part)
+        reader.open()
     except error_cls as exc:
+        if list(part.glob('*.mcap')):
+            # A truncated MCAP (no summary) does not open; its complete records still read.
+            contents.problems.append(f'{part} does not open ({exc}); recovering what is readable')
+            yield from _read_recovered_mcap(part, contents)
+            return
         raise BagError(f'cannot open bag {part}: {exc}') from None
+    try:
+        conns = [c for c in reader.connections if topics is None or c.topic in topics]
+        try:
+            for conn, timestamp, data in reader.messages(connections=conns):
+                yield RawMessage(conn.topic, conn.msgtype, timestamp, data)
+        except Exception as exc:  # a truncated storage file surfaces as various errors
+            contents.problems.append(f'{part}: reading stopped early: {exc}')
+    finally:
+        reader.close()
 
 
 def deserialize(msg: RawMessage, store: Any | None = None) -> Any:

@@ -1,0 +1,83 @@
+"""Bags written with rosbags alone (no project code), for the replay tests."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+from rosbags.rosbag2 import StoragePlugin, Writer
+from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+FS = 51200.0
+BLOCK = 1024
+
+
+def synthetic_stream(seconds: float, rpm: float, amplitude: float = 2.0, seed: int = 0):
+    """accel_x = amplitude cos(36 theta) + noise, a 1/rev tach; returns (names, samples)."""
+    rng = np.random.default_rng(seed)
+    n = int(seconds * FS) // BLOCK * BLOCK
+    theta = 2 * np.pi * rpm / 60 * np.arange(n) / FS
+    accel = amplitude * np.cos(36 * theta) + 0.05 * rng.standard_normal(n)
+    tach = np.where(np.mod(theta / (2 * np.pi), 1.0) < 0.04, 5.0, 0.0)
+    return ['accel_x', 'tach'], np.column_stack([accel, tach]).astype('<f4')
+
+
+def write_bag(
+    path: Path,
+    names,
+    samples,
+    *,
+    info: bool = True,
+    drop_blocks=(),
+    extra_type: bool = False,
+    storage=StoragePlugin.MCAP,
+) -> None:
+    """Write daq/info + daq/frames (and optionally a custom-typed topic) with rosbags only."""
+    store = get_typestore(Stores.ROS2_KILTED)
+    if extra_type:
+        store.register(get_types_from_msg('float64 level\n', 'pump_lab/msg/Level'))
+    PointCloud2 = store.types['sensor_msgs/msg/PointCloud2']
+    PointField = store.types['sensor_msgs/msg/PointField']
+    Header = store.types['std_msgs/msg/Header']
+    Time = store.types['builtin_interfaces/msg/Time']
+    String = store.types['std_msgs/msg/String']
+    t0 = 1_700_000_000 * 10**9
+    with Writer(path, version=8, storage_plugin=storage) as writer:
+        frames = writer.add_connection(
+            '/gerotor/daq/frames', PointCloud2.__msgtype__, typestore=store
+        )
+        if info:
+            conn = writer.add_connection('/gerotor/daq/info', String.__msgtype__, typestore=store)
+            channels = [{'name': n, 'unit': 'V' if n == 'tach' else 'm/s^2'} for n in names]
+            text = json.dumps(
+                {'sample_rate_hz': FS, 'block_size': BLOCK, 'source': 'file', 'channels': channels}
+            )
+            writer.write(conn, t0 - 1, store.serialize_cdr(String(data=text), String.__msgtype__))
+        if extra_type:
+            Level = store.types['pump_lab/msg/Level']
+            level_conn = writer.add_connection('/lab/level', 'pump_lab/msg/Level', typestore=store)
+            writer.write(
+                level_conn, t0, store.serialize_cdr(Level(level=1.0), 'pump_lab/msg/Level')
+            )
+        fields = [
+            PointField(name=n, offset=4 * i, datatype=7, count=1) for i, n in enumerate(names)
+        ]
+        for k in range(samples.shape[0] // BLOCK):
+            if k in drop_blocks:
+                continue
+            stamp = t0 + round(k * BLOCK * 1e9 / FS)
+            block = np.ascontiguousarray(samples[k * BLOCK : (k + 1) * BLOCK])
+            header = Header(stamp=Time(sec=stamp // 10**9, nanosec=stamp % 10**9), frame_id='lab')
+            msg = PointCloud2(
+                header=header,
+                height=1,
+                width=BLOCK,
+                fields=fields,
+                is_bigendian=False,
+                point_step=4 * len(names),
+                row_step=4 * len(names) * BLOCK,
+                data=block.view(np.uint8).ravel(),
+                is_dense=True,
+            )
+            writer.write(frames, stamp, store.serialize_cdr(msg, PointCloud2.__msgtype__))

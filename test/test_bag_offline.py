@@ -1,0 +1,106 @@
+"""Replay and bag info on bags written by rosbags alone: numbers, and bad bags."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+
+import pytest
+from bagtools import synthetic_stream, write_bag
+from conftest import BIN
+
+from gerotor_ros.bag.errors import BagError
+from gerotor_ros.bag.info import bag_info
+from gerotor_ros.bag.replay import operating_point, replay_bag
+
+
+def _gerotor(*args, cwd):
+    return subprocess.run([str(BIN / 'gerotor'), *args], capture_output=True, text=True, cwd=cwd)
+
+
+def test_a_rosbags_only_bag_is_replayed_with_the_right_speed_and_levels(tmp_path):
+    names, samples = synthetic_stream(6.0, 1200.0, amplitude=2.0)
+    write_bag(tmp_path / 'bag', names, samples)
+    done = _gerotor(
+        'replay',
+        str(tmp_path / 'bag'),
+        '--out',
+        str(tmp_path / 'rep'),
+        '--model-seconds',
+        '2',
+        cwd=tmp_path,
+    )
+    assert done.returncode == 0, done.stderr
+    report = json.loads((tmp_path / 'rep' / 'report.json').read_text())
+    assert report['operating_point']['input_speed_rpm'] == pytest.approx(1200.0, rel=1e-3)
+    assert report['operating_point']['profile'] == 'constant'
+    accel = report['channels']['accel_x']
+    assert accel['mesh_h1'] == pytest.approx(2.0, rel=0.01)
+    assert accel['rms_overall'] == pytest.approx(2.0 / 2**0.5, rel=0.02)
+    assert accel['rms1'] == pytest.approx(2.0 / 2**0.5, rel=0.02)  # 720 Hz tone: all below 3 kHz
+    assert accel['tsa']['input']['mesh_h1'] == pytest.approx(2.0, rel=0.01)
+    assert report['comparison']['accel_x']['rms_overall']['model'] > 0
+    assert report['alerts'] == [] and report['gaps'] == [] and report['problems'] == []
+    page = (tmp_path / 'rep' / 'report.html').read_text()
+    assert page.count('data:image/png;base64,') == 3
+
+
+def test_a_bag_without_daq_info_is_refused_with_a_clear_message(tmp_path):
+    names, samples = synthetic_stream(1.0, 1000.0)
+    write_bag(tmp_path / 'bag', names, samples, info=False)
+    done = _gerotor('replay', str(tmp_path / 'bag'), '--out', str(tmp_path / 'rep'), cwd=tmp_path)
+    assert done.returncode == 2
+    assert 'has no /gerotor/daq/info' in done.stderr and 'Traceback' not in done.stderr
+    info = bag_info(tmp_path / 'bag')
+    assert any('no /gerotor/daq/info' in p for p in info['problems'])
+
+
+def test_a_gap_is_found_and_the_replay_restarts_after_it(tmp_path):
+    names, samples = synthetic_stream(5.0, 1000.0)
+    write_bag(tmp_path / 'bag', names, samples, drop_blocks=(100, 101))
+    info = bag_info(tmp_path / 'bag')
+    assert len(info['gaps']) == 1 and info['gaps'][0]['missing_blocks'] == 2
+    result, _ = replay_bag(tmp_path / 'bag')
+    assert len(result.gaps) == 1
+    assert result.gaps[0]['missing_s'] == pytest.approx(2 * 1024 / 51200)
+    assert operating_point(result)['input_speed_rpm'] == pytest.approx(1000.0, rel=1e-3)
+    # Frames after the gap are analysed again.
+    assert max(start for _, start, _ in result.frames) > 102 * 1024
+
+
+def test_a_truncated_bag_gives_partial_results_and_says_so(tmp_path):
+    names, samples = synthetic_stream(12.0, 1000.0)  # several MCAP chunks of ~1 MiB
+    write_bag(tmp_path / 'bag', names, samples)
+    mcap = next((tmp_path / 'bag').glob('*.mcap'))
+    os.truncate(mcap, int(mcap.stat().st_size * 0.7))
+    done = _gerotor(
+        'replay',
+        str(tmp_path / 'bag'),
+        '--out',
+        str(tmp_path / 'rep'),
+        '--model-seconds',
+        '0',
+        cwd=tmp_path,
+    )
+    assert done.returncode == 0, done.stderr
+    assert 'recovering what is readable' in done.stderr
+    report = json.loads((tmp_path / 'rep' / 'report.json').read_text())
+    assert 3.0 < report['duration_s'] < 9.0
+    assert report['operating_point']['input_speed_rpm'] == pytest.approx(1000.0, rel=1e-3)
+
+
+def test_an_unknown_topic_type_is_ignored_with_a_warning(tmp_path):
+    names, samples = synthetic_stream(2.0, 1000.0)
+    write_bag(tmp_path / 'bag', names, samples, extra_type=True)
+    result, contents = replay_bag(tmp_path / 'bag')
+    assert result.blocks == 100
+    assert any('pump_lab/msg/Level' in p for p in contents.problems)
+
+
+def test_not_a_bag_is_a_clear_error(tmp_path):
+    with pytest.raises(BagError, match='no bag at'):
+        replay_bag(tmp_path / 'missing')
+    (tmp_path / 'empty').mkdir()
+    done = _gerotor('bag', 'info', str(tmp_path / 'empty'), cwd=tmp_path)
+    assert done.returncode == 2 and 'not a bag' in done.stderr

@@ -1,0 +1,155 @@
+"""Recording across processes, reading the bag without project code, replay == live, player."""
+
+from __future__ import annotations
+
+import signal
+
+import numpy as np
+import pytest
+from conftest import CONFIG
+
+FS = 51200.0
+
+
+def _run_source(ros_client, launch, seconds, *extra):
+    source = launch(
+        'sim_rig', '-p', f'duration_s:={seconds}', *extra, params_file=CONFIG / 'sim_rig.yaml'
+    )
+    assert ros_client.spin_until(lambda: not source.alive(), timeout=90.0)
+    assert source.wait() == 0, source.stderr
+    return source
+
+
+def _wait_nodes(ros_client, names, procs):
+    assert ros_client.spin_until(lambda: set(names) <= ros_client.node_names(), timeout=20.0), (
+        '\n'.join(p.stderr for p in procs)
+    )
+    ros_client.spin_for(0.5)
+
+
+def test_a_recorded_run_holds_every_message_reads_without_project_code_and_replays_like_live(
+    launch, ros_client, tmp_path
+):
+    bag = tmp_path / 'run'
+    recorder = launch('recorder', '-p', f'output:={bag}', params_file=CONFIG / 'recorder.yaml')
+    tsa = launch('tsa', '-p', 'channels:=[accel_x]', params_file=CONFIG / 'tsa.yaml')
+    _wait_nodes(ros_client, {'/gerotor/recorder', '/gerotor/tsa'}, [recorder, tsa])
+    _run_source(ros_client, launch, 3.0)
+    ros_client.spin_for(1.5)
+    assert recorder.stop(signal.SIGINT) == 0, recorder.stderr
+    assert (bag / 'metadata.yaml').exists()
+
+    # rosbags alone: counts equal what sim_rig published (50 blocks/s, encoder at ~500 Hz).
+    from rosbags.highlevel import AnyReader
+
+    with AnyReader([bag]) as reader:
+        counts = {c.topic: c.msgcount for c in reader.connections}
+    assert counts['/gerotor/daq/frames'] == 150
+    assert counts['/gerotor/sim/truth'] == 150
+    # One reading every round(51200 / 500) = 102 samples of the 150 x 1024 published.
+    assert counts['/gerotor/encoder/joint_states'] == -(-150 * 1024 // 102)
+    assert counts['/gerotor/daq/info'] == 1
+    assert counts['/gerotor/monitor/accel_x'] >= 7
+
+    # mcap + mcap-ros2-support alone.
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    with next(bag.glob('*.mcap')).open('rb') as handle:
+        reader = make_reader(handle, decoder_factories=[DecoderFactory()])
+        for _schema, _channel, _message, decoded in reader.iter_decoded_messages(
+            topics=['/gerotor/daq/frames']
+        ):
+            assert decoded.width == 1024 and [f.name for f in decoded.fields] == [
+                'accel_x',
+                'accel_y',
+                'mic',
+                'tach',
+            ]
+            break
+
+    from gerotor_ros.bag.info import bag_info
+    from gerotor_ros.bag.replay import replay_bag
+    from gerotor_ros.bag.store import deserialize, read_messages
+
+    assert bag_info(bag)['gaps'] == []
+    result, contents = replay_bag(bag)
+    assert contents.problems == []
+    replay = {start: values for channel, start, values in result.frames if channel == 'accel_x'}
+    live = []
+    t0 = None
+    for msg in read_messages(bag, topics=['/gerotor/daq/frames', '/gerotor/monitor/accel_x']):
+        m = deserialize(msg)
+        stamp = m.header.stamp.sec * 10**9 + m.header.stamp.nanosec
+        if msg.topic.endswith('frames'):
+            t0 = stamp if t0 is None else t0
+        else:
+            live.append((round((stamp - t0) * FS * 1e-9), dict(zip(m.name, m.position))))
+    assert len(live) >= 7
+    for start, values in live:
+        assert start in replay
+        for key, value in values.items():
+            assert replay[start][key] == pytest.approx(value, rel=1e-9, abs=1e-12), key
+
+
+def test_sqlite3_storage_works_too(launch, ros_client, tmp_path):
+    bag = tmp_path / 'sq'
+    recorder = launch('recorder', '-p', f'output:={bag}', '-p', 'storage:=sqlite3')
+    _wait_nodes(ros_client, {'/gerotor/recorder'}, [recorder])
+    _run_source(ros_client, launch, 1.0)
+    ros_client.spin_for(0.5)
+    assert recorder.stop(signal.SIGINT) == 0, recorder.stderr
+    assert list(bag.glob('*.db3'))
+    from gerotor_ros.bag.info import bag_info
+
+    info = bag_info(bag)
+    assert info['topics']['/gerotor/daq/frames']['count'] == 50
+    assert info['gaps'] == [] and info['stream']['source'] == 'sim'
+
+
+def test_after_a_hard_kill_the_written_chunks_are_still_readable(launch, ros_client, tmp_path):
+    bag = tmp_path / 'killed'
+    recorder = launch('recorder', '-p', f'output:={bag}')
+    _wait_nodes(ros_client, {'/gerotor/recorder'}, [recorder])
+    source = launch('sim_rig', '-p', 'duration_s:=6.0', params_file=CONFIG / 'sim_rig.yaml')
+    ros_client.spin_for(5.0)
+    recorder.proc.kill()  # SIGKILL: no chance to finish the bag
+    recorder.wait()
+    source.stop()
+    assert not (bag / 'metadata.yaml').exists()
+    from gerotor_ros.bag.info import bag_info
+
+    info = bag_info(bag)
+    assert info['topics']['/gerotor/daq/frames']['count'] >= 50
+    assert any('no metadata.yaml' in p for p in info['problems'])
+    assert info['gaps'] == []
+
+
+def test_the_player_republishes_a_bag_with_its_timing_and_clock(launch, ros_client, tmp_path):
+    from bagtools import synthetic_stream, write_bag
+
+    bag = tmp_path / 'lab'
+    names, samples = synthetic_stream(1.0, 1000.0)
+    write_bag(bag, names, samples)
+    from rosgraph_msgs.msg import Clock
+    from sensor_msgs.msg import PointCloud2
+    from std_msgs.msg import String
+
+    from gerotor_ros.ros import qos
+    from gerotor_ros.ros.frames import frames_array
+
+    frames, infos, clocks = [], [], []
+    node = ros_client.node
+    node.create_subscription(PointCloud2, '/gerotor/daq/frames', frames.append, qos.STREAM)
+    node.create_subscription(String, '/gerotor/daq/info', infos.append, qos.LATCHED)
+    node.create_subscription(Clock, '/clock', clocks.append, 10)
+    player = launch('player', '-p', f'bag:={bag}', '-p', 'publish_clock:=true', '-p', 'rate:=2.0')
+    assert ros_client.spin_until(lambda: not player.alive(), timeout=30.0), player.stderr
+    ros_client.spin_for(0.3)
+    assert player.wait() == 0, player.stderr
+    assert len(frames) == 50 and len(infos) == 1
+    block = frames_array(frames[7])[1]
+    assert np.array_equal(block, samples[7 * 1024 : 8 * 1024])
+    assert len(clocks) >= 50
+    stamps = [c.clock.sec * 10**9 + c.clock.nanosec for c in clocks]
+    assert stamps == sorted(stamps)
