@@ -7,3 +7,4 @@
     loop: false
     publish_clock: false
     topics: ['*']
+    wait_for_subscribers: 0

@@ -143,7 +143,10 @@ def test_the_player_republishes_a_bag_with_its_timing_and_clock(launch, ros_clie
     node.create_subscription(PointCloud2, '/gerotor/daq/frames', frames.append, qos.STREAM)
     node.create_subscription(String, '/gerotor/daq/info', infos.append, qos.LATCHED)
     node.create_subscription(Clock, '/clock', clocks.append, 10)
-    player = launch('player', '-p', f'bag:={bag}', '-p', 'publish_clock:=true', '-p', 'rate:=2.0')
+    player = launch(
+        'player', '-p', f'bag:={bag}', '-p', 'publish_clock:=true', '-p', 'rate:=2.0',
+        '-p', 'wait_for_subscribers:=1',
+    )  # fmt: skip
     assert ros_client.spin_until(lambda: not player.alive(), timeout=30.0), player.stderr
     ros_client.spin_for(0.3)
     assert player.wait() == 0, player.stderr

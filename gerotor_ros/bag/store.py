@@ -275,6 +275,27 @@ def _read_part(
         reader.close()
 
 
+def topic_types(path: Path) -> dict[str, str]:
+    """Return topic -> message type of a bag from its metadata (no message is read).
+
+    Parts without metadata (a killed recorder) contribute nothing; their topics appear while
+    reading.
+    """
+    from rosbags.rosbag2 import Reader
+    from rosbags.rosbag2.errors import ReaderError
+
+    types: dict[str, str] = {}
+    for part in bag_parts(path):
+        if not (part / 'metadata.yaml').exists():
+            continue
+        try:
+            with Reader(part) as reader:
+                types.update({c.topic: c.msgtype for c in reader.connections})
+        except ReaderError:
+            continue
+    return types
+
+
 def deserialize(msg: RawMessage, store: Any | None = None) -> Any:
     """Return the rosbags message object of a raw message.
 

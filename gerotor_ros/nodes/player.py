@@ -17,7 +17,7 @@ from rclpy.clock import Clock, ClockType  # type: ignore[attr-defined]
 from rosgraph_msgs.msg import Clock as ClockMsg
 
 from gerotor_ros.bag.errors import BagError
-from gerotor_ros.bag.store import RawMessage, read_messages
+from gerotor_ros.bag.store import RawMessage, read_messages, topic_types
 from gerotor_ros.core.errors import ParameterError
 from gerotor_ros.core.params import ParamSet, ParamSpec
 from gerotor_ros.ros import qos
@@ -35,6 +35,14 @@ SPECS = ParamSet(
         ParamSpec('loop', False, '', 'Start again at the end'),
         ParamSpec('publish_clock', False, '', 'Publish /clock with the bag time'),
         ParamSpec('topics', ['*'], '', 'Topics to play (fnmatch patterns)'),
+        ParamSpec(
+            'wait_for_subscribers',
+            0,
+            '',
+            'Start only when daq/frames has this many subscribers (at most 30 s)',
+            0,
+            1000,
+        ),
     ]
 )
 
@@ -56,6 +64,11 @@ class PlayerNode(GerotorNode):
         )
         self.played = 0
         self.loops = 0
+        # Publishers for every recorded topic up front, so subscribers can match before the
+        # first message goes out (a volatile message sent before matching is lost).
+        for topic, msgtype in topic_types(path).items():
+            self._publisher(RawMessage(topic, msgtype, 0, b''))
+        self._waiting_since: float | None = None
         self._restart()
         self.create_timer(0.002, self._tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
@@ -87,7 +100,22 @@ class PlayerNode(GerotorNode):
             self.report_error(f'bag unreadable: {exc}', 'bad bag')
             return None
 
+    def _ready(self) -> bool:
+        want = self.params['wait_for_subscribers']
+        if not want:
+            return True
+        if self._waiting_since is None:
+            self._waiting_since = time.monotonic()
+        frames = self.pubs.get('/gerotor/daq/frames')
+        count = frames.get_subscription_count() if frames is not None else 0
+        if count >= want or time.monotonic() - self._waiting_since > 30.0:
+            self.params['wait_for_subscribers'] = 0
+            return True
+        return False
+
     def _tick(self) -> None:
+        if not self._ready():
+            return
         offset_ns = self.params['start_offset_s'] * 1e9
         for _ in range(500):
             msg = self._pending or self._next()

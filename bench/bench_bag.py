@@ -1,0 +1,128 @@
+"""Recorder CPU at the rated stream, and replay speed and peak memory against bag length.
+
+Run: ``.venv/bin/python bench/bench_bag.py``.
+
+- recorder: sim_rig (4 channels x 51.2 kHz + encoder at 500 Hz + truth) and the recorder as
+  separate processes for 20 s; recorder CPU from /proc;
+- replay: bags of 60 s and 240 s (4 channels, written with rosbags from simulated blocks)
+  replayed by ``gerotor replay --model-seconds 0`` in a child process; wall time and the
+  child's peak RSS. Memory that does not grow with length means the bag is streamed.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import resource
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+from rosbags.rosbag2 import StoragePlugin, Writer
+from rosbags.typesys import Stores, get_typestore
+
+import gerotor_ros  # noqa: F401
+from gerotor_ros.core.model import SpeedProfile
+from gerotor_ros.core.model_params import ModelParams
+from gerotor_ros.core.rig import SimulatedRig
+from gerotor_ros.core.sensors import SensorParams
+from gerotor_ros.ros.runtime import FAST_DISCOVERY_PROFILE
+
+BIN = Path(sys.executable).parent
+CONFIG = Path(__file__).resolve().parents[1] / 'config'
+FS, BLOCK = 51200.0, 1024
+NAMES = ['accel_x', 'accel_y', 'mic', 'tach']
+
+
+def write_bag(path: Path, seconds: float, blocks: list[np.ndarray], info_json: str) -> None:
+    store = get_typestore(Stores.ROS2_KILTED)
+    pc2 = store.types['sensor_msgs/msg/PointCloud2']
+    field = store.types['sensor_msgs/msg/PointField']
+    header = store.types['std_msgs/msg/Header']
+    stamp_t = store.types['builtin_interfaces/msg/Time']
+    string = store.types['std_msgs/msg/String']
+    fields = [field(name=n, offset=4 * i, datatype=7, count=1) for i, n in enumerate(NAMES)]
+    t0 = 1_700_000_000 * 10**9
+    with Writer(path, version=8, storage_plugin=StoragePlugin.MCAP) as writer:
+        info = writer.add_connection('/gerotor/daq/info', 'std_msgs/msg/String', typestore=store)
+        frames = writer.add_connection(
+            '/gerotor/daq/frames', 'sensor_msgs/msg/PointCloud2', typestore=store
+        )
+        writer.write(
+            info, t0 - 1, store.serialize_cdr(string(data=info_json), 'std_msgs/msg/String')
+        )
+        for k in range(int(seconds * FS / BLOCK)):
+            stamp = t0 + round(k * BLOCK * 1e9 / FS)
+            msg = pc2(header=header(stamp=stamp_t(sec=stamp // 10**9, nanosec=stamp % 10**9), frame_id='b'),
+                      height=1, width=BLOCK, fields=fields, is_bigendian=False, point_step=16,
+                      row_step=16 * BLOCK, data=blocks[k % len(blocks)].view(np.uint8).ravel(), is_dense=True)  # fmt: skip
+            writer.write(frames, stamp, store.serialize_cdr(msg, 'sensor_msgs/msg/PointCloud2'))
+
+
+def replay_bench() -> None:
+    rig = SimulatedRig(
+        ModelParams.from_mapping(), SensorParams(), SpeedProfile(1000.0), NAMES, BLOCK, 0
+    )
+    # 4 s of blocks, a whole number of input revolutions (1000 rpm: 16.67 rev/s) is not needed:
+    # repeated blocks only make the signal periodic at 4 s, which the pipeline does not mind.
+    blocks = [np.ascontiguousarray(rig.next_block().samples, dtype='<f4') for _ in range(200)]
+    info = rig.stream_info().to_json()
+    tmp = Path(tempfile.mkdtemp())
+    for seconds in (60.0, 240.0):
+        bag = tmp / f'bag_{int(seconds)}'
+        write_bag(bag, seconds, blocks, info)
+        size = sum(f.stat().st_size for f in bag.iterdir()) / 2**20
+        before = resource.getrusage(resource.RUSAGE_CHILDREN)
+        start = time.monotonic()
+        done = subprocess.run([str(BIN / 'gerotor'), 'replay', str(bag), '--out', str(tmp / 'rep'),
+                               '--model-seconds', '0'], capture_output=True, text=True)  # fmt: skip
+        wall = time.monotonic() - start
+        after = resource.getrusage(resource.RUSAGE_CHILDREN)
+        assert done.returncode == 0, done.stderr
+        cpu = (after.ru_utime + after.ru_stime) - (before.ru_utime + before.ru_stime)
+        print(f'replay {seconds:5.0f} s bag ({size:5.0f} MiB): {wall:5.1f} s wall, {seconds / wall:5.1f}x real time, '
+              f'{cpu:5.1f} CPU s, peak RSS {after.ru_maxrss / 1024:5.0f} MiB')  # fmt: skip
+        shutil.rmtree(bag)
+    report = json.loads((tmp / 'rep' / 'report.json').read_text())
+    print(
+        f'  (last report: {report["stream"]["blocks"]} blocks, channels {list(report["channels"])})'
+    )
+
+
+def recorder_bench(seconds: float = 20.0) -> None:
+    env = dict(os.environ, ROS_DOMAIN_ID='220', ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
+               FASTDDS_DEFAULT_PROFILES_FILE=str(FAST_DISCOVERY_PROFILE))  # fmt: skip
+    tmp = tempfile.mkdtemp()
+    rec = subprocess.Popen([str(BIN / 'recorder'), '--ros-args', '-p', f'output:={tmp}/bag'], env=env, cwd=tmp,
+                           stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)  # fmt: skip
+    time.sleep(3.0)
+    src = subprocess.Popen([str(BIN / 'sim_rig'), '--ros-args', '-p', f'duration_s:={seconds + 4}'], env=env,
+                           cwd=tmp, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
+    time.sleep(4.0)
+    ticks = os.sysconf('SC_CLK_TCK')
+
+    def cpu(pid: int) -> float:
+        f = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()
+        return (int(f[11]) + int(f[12])) / ticks
+
+    c0, t0 = cpu(rec.pid), time.monotonic()
+    time.sleep(seconds)
+    share = (cpu(rec.pid) - c0) / (time.monotonic() - t0)
+    src.wait()
+    rec.send_signal(2)
+    _, err = rec.communicate(timeout=20)
+    print(f'recorder at 4 x 51.2 kHz + encoder 500 Hz + truth: {100 * share:.1f} % of a core')
+    print('  ' + err.decode().strip().splitlines()[-1])
+
+
+def main() -> None:
+    recorder_bench()
+    replay_bench()
+
+
+if __name__ == '__main__':
+    main()
