@@ -12,3 +12,18 @@ STANDARD_TOPICS = {
 
 LATCHED_TOPICS = ('/gerotor/daq/info',)
 """Topics published transient-local (the CameraInfo pattern)."""
+
+
+def channel_topics(channels: list[str]) -> dict[str, str]:
+    """Return the per-channel feature topics our nodes publish for DAQ ``channels``, with types.
+
+    The recorder subscribes to them as soon as ``daq/info`` names the channels, before the
+    monitors publish their first values.
+    """
+    topics = {}
+    for ch in channels:
+        topics[f'/gerotor/monitor/{ch}'] = 'sensor_msgs/msg/JointState'
+        topics[f'/gerotor/band_rms/{ch}'] = 'sensor_msgs/msg/JointState'
+        for shaft in ('input', 'idle', 'output'):
+            topics[f'/gerotor/tsa/{ch}/{shaft}/features'] = 'sensor_msgs/msg/JointState'
+    return topics

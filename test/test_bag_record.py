@@ -35,7 +35,7 @@ def test_a_recorded_run_holds_every_message_reads_without_project_code_and_repla
     tsa = launch('tsa', '-p', 'channels:=[accel_x]', params_file=CONFIG / 'tsa.yaml')
     _wait_nodes(ros_client, {'/gerotor/recorder', '/gerotor/tsa'}, [recorder, tsa])
     _run_source(ros_client, launch, 3.0)
-    ros_client.spin_for(1.5)
+    ros_client.spin_for(2.5)  # the last features of the monitors
     assert recorder.stop(signal.SIGINT) == 0, recorder.stderr
     assert (bag / 'metadata.yaml').exists()
 

@@ -22,7 +22,7 @@ from gerotor_ros.core.params import ParamSet, ParamSpec
 from gerotor_ros.core.stream import StreamInfo
 from gerotor_ros.ros import qos
 from gerotor_ros.ros.node import GerotorNode, run_node
-from gerotor_ros.topics import LATCHED_TOPICS, STANDARD_TOPICS
+from gerotor_ros.topics import LATCHED_TOPICS, STANDARD_TOPICS, channel_topics
 
 SPECS = ParamSet(
     [
@@ -68,11 +68,12 @@ class RecorderNode(GerotorNode):
             fnmatch.fnmatchcase(topic, pat) for pat in p['exclude']
         )
 
-    def _discover(self) -> None:
-        # The contract's topics are subscribed at once (before their publishers exist, so no
-        # first message is missed); others when discovery shows them.
+    def _discover(self, known: dict[str, str] | None = None) -> None:
+        # The contract's topics (and, once daq/info names the channels, the per-channel
+        # feature topics) are subscribed before their publishers exist, so no first message
+        # is missed; others when discovery shows them.
         found = [(t, types) for t, types in self.get_topic_names_and_types() if types]
-        found += [(t, [m]) for t, m in STANDARD_TOPICS.items()]
+        found += [(t, [m]) for t, m in {**STANDARD_TOPICS, **(known or {})}.items()]
         for topic, types in found:
             if topic in self.subscribed or not self._wanted(topic):
                 continue
@@ -113,6 +114,7 @@ class RecorderNode(GerotorNode):
             self.report_error(f'daq/info not understood: {exc}', 'bad daq/info')
             return
         self._block_ns = info.block_size / info.sample_rate_hz * 1e9
+        self._discover(channel_topics(info.channel_names))
 
     def _check_frames(self, data: bytes) -> None:
         # Contiguity from the stamps: a block that starts later than the previous one ended
