@@ -14,6 +14,7 @@
     ramp_duration_s: 10.0
     encoder_rate_hz: 500.0
     publish_truth: true
+    wait_for_subscribers: 0
     accel_noise_m_s2: 0.005
     quantise: false
     mic_gain_pa_per_m_s2: 0.0067

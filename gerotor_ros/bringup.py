@@ -154,6 +154,8 @@ def run_up(
         if wanted <= names:
             break
     executor.spin_once(timeout_sec=0.5)
+    # Every monitor and the recorder subscribe to daq/frames: the source waits for them all.
+    sim_args = [*sim_args, '-p', f'wait_for_subscribers:={len(procs)}']
     procs = {'sim_rig': start_source(scenario, out / 'logs', sim_args), **procs}
 
     def on_diag(msg: Any) -> None:

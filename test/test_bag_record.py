@@ -11,10 +11,12 @@ from conftest import CONFIG
 FS = 51200.0
 
 
-def _run_source(ros_client, launch, seconds, *extra):
+def _run_source(ros_client, launch, seconds, subscribers):
+    # The source waits until the recorder (and monitors) have matched: none misses block 0.
     source = launch(
-        'sim_rig', '-p', f'duration_s:={seconds}', *extra, params_file=CONFIG / 'sim_rig.yaml'
-    )
+        'sim_rig', '-p', f'duration_s:={seconds}', '-p', f'wait_for_subscribers:={subscribers}',
+        params_file=CONFIG / 'sim_rig.yaml',
+    )  # fmt: skip
     assert ros_client.spin_until(lambda: not source.alive(), timeout=90.0)
     assert source.wait() == 0, source.stderr
     return source
@@ -34,7 +36,7 @@ def test_a_recorded_run_holds_every_message_reads_without_project_code_and_repla
     recorder = launch('recorder', '-p', f'output:={bag}', params_file=CONFIG / 'recorder.yaml')
     tsa = launch('tsa', '-p', 'channels:=[accel_x]', params_file=CONFIG / 'tsa.yaml')
     _wait_nodes(ros_client, {'/gerotor/recorder', '/gerotor/tsa'}, [recorder, tsa])
-    _run_source(ros_client, launch, 3.0)
+    _run_source(ros_client, launch, 3.0, subscribers=2)
     ros_client.spin_for(2.5)  # the last features of the monitors
     assert recorder.stop(signal.SIGINT) == 0, recorder.stderr
     assert (bag / 'metadata.yaml').exists()
@@ -96,7 +98,7 @@ def test_sqlite3_storage_works_too(launch, ros_client, tmp_path):
     bag = tmp_path / 'sq'
     recorder = launch('recorder', '-p', f'output:={bag}', '-p', 'storage:=sqlite3')
     _wait_nodes(ros_client, {'/gerotor/recorder'}, [recorder])
-    _run_source(ros_client, launch, 1.0)
+    _run_source(ros_client, launch, 1.0, subscribers=1)
     ros_client.spin_for(0.5)
     assert recorder.stop(signal.SIGINT) == 0, recorder.stderr
     assert list(bag.glob('*.db3'))
@@ -111,7 +113,14 @@ def test_after_a_hard_kill_the_written_chunks_are_still_readable(launch, ros_cli
     bag = tmp_path / 'killed'
     recorder = launch('recorder', '-p', f'output:={bag}')
     _wait_nodes(ros_client, {'/gerotor/recorder'}, [recorder])
-    source = launch('sim_rig', '-p', 'duration_s:=6.0', params_file=CONFIG / 'sim_rig.yaml')
+    source = launch(
+        'sim_rig',
+        '-p',
+        'duration_s:=6.0',
+        '-p',
+        'wait_for_subscribers:=1',
+        params_file=CONFIG / 'sim_rig.yaml',
+    )
     ros_client.spin_for(5.0)
     recorder.proc.kill()  # SIGKILL: no chance to finish the bag
     recorder.wait()

@@ -99,6 +99,8 @@ def _start_source(launch, scenario: str, duration: float):
         scen,
         '-p',
         f'duration_s:={duration}',
+        '-p',
+        'wait_for_subscribers:=3',  # tsa, detector and the test's watcher
         params_file=CONFIG / 'sim_rig.yaml',
     )
 

@@ -31,7 +31,14 @@ def test_frames_arrive_contiguous_with_the_described_channels(launch, ros_client
 
     frames, infos, encoder, truth = [], [], [], []
     _subscribe(ros_client, frames, infos, encoder, truth)
-    node = launch('sim_rig', '-p', 'duration_s:=1.0', params_file=CONFIG / 'sim_rig.yaml')
+    node = launch(
+        'sim_rig',
+        '-p',
+        'duration_s:=1.0',
+        '-p',
+        'wait_for_subscribers:=1',
+        params_file=CONFIG / 'sim_rig.yaml',
+    )
     assert ros_client.spin_until(lambda: len(frames) >= 50, timeout=20.0), node.stderr
     assert node.wait(timeout=20.0) == 0, node.stderr
     ros_client.spin_for(0.3)
@@ -71,8 +78,9 @@ def test_same_seed_gives_identical_frames_and_another_seed_does_not(launch, ros_
         sub_client = ros_client
         _subscribe(sub_client, frames, infos, encoder, truth)
         node = launch(
-            'sim_rig', '-p', f'seed:={seed}', '-p', 'duration_s:=0.2', '-p', 'rate_factor:=2.0'
-        )
+            'sim_rig', '-p', f'seed:={seed}', '-p', 'duration_s:=0.2', '-p', 'rate_factor:=2.0',
+            '-p', 'wait_for_subscribers:=1',
+        )  # fmt: skip
         assert sub_client.spin_until(lambda f=frames: len(f) >= 10, timeout=20.0), node.stderr
         node.wait(timeout=20.0)
         sub_client.spin_for(0.2)

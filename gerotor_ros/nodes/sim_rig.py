@@ -44,6 +44,7 @@ SPECS = ParamSet(
         ParamSpec('ramp_duration_s', 10.0, 's', 'Duration of the ramp', 1e-3, 1e7),
         ParamSpec('encoder_rate_hz', 500.0, 'Hz', 'Rate of encoder/joint_states readings', 1.0, 10000.0),
         ParamSpec('publish_truth', True, '', 'Publish model ground truth on sim/truth'),
+        ParamSpec('wait_for_subscribers', 0, '', 'Start only when daq/frames has this many subscribers (at most 30 s)', 0, 1000),
         ParamSpec('accel_noise_m_s2', 5e-3, 'm/s^2', 'Accelerometer noise RMS', 0.0, 100.0),
         ParamSpec('quantise', False, '', 'Round accelerations to a 24-bit +-10 V converter'),
         ParamSpec('mic_gain_pa_per_m_s2', 0.0067, 'Pa/(m/s^2)', 'Sound radiated per housing acceleration', 0.0, 10.0),
@@ -117,6 +118,7 @@ class SimRigNode(GerotorNode):
         # Pacing is wall-clock business (how fast to produce), so it runs on the steady clock;
         # every stamp comes from the node clock at start plus the sample index.
         self._start: float | None = None
+        self._wait_since: float | None = None
         period = max(self.block_s / self.params['rate_factor'] / 4, 1e-3)
         self._timer = self.create_timer(
             period, self._tick, clock=Clock(clock_type=ClockType.STEADY_TIME)
@@ -127,8 +129,27 @@ class SimRigNode(GerotorNode):
             + f', {fs:g} Hz x {len(self.rig.chain.channels)} channels, blocks of {self.rig.block_size}'
         )
 
+    def _ready(self, now: float) -> bool:
+        # A volatile message published before a subscriber has matched is lost to it: the
+        # recorder and the monitors can ask the simulation to wait for them.
+        want = self.params['wait_for_subscribers']
+        if not want or self._start is not None:
+            return True
+        if self._wait_since is None:
+            self._wait_since = now
+        if self.frames_pub.get_subscription_count() >= want:
+            return True
+        if now - self._wait_since > 30.0:
+            self.get_logger().warning(
+                f'only {self.frames_pub.get_subscription_count()} of {want} subscribers after 30 s; starting'
+            )
+            return True
+        return False
+
     def _tick(self) -> None:
         now = time.monotonic()
+        if not self._ready(now):
+            return
         if self._start is None:
             self._start = now
             self.t0_ns = self.get_clock().now().nanoseconds
