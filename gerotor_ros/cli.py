@@ -18,6 +18,8 @@ from gerotor_ros.core.params import ParamSet, load_params_file
 
 NODE_MODULES = {
     'band_rms': 'gerotor_ros.nodes.band_rms',
+    'daq': 'gerotor_ros.nodes.daq',
+    'encoder': 'gerotor_ros.nodes.encoder',
     'detector': 'gerotor_ros.nodes.detector',
     'player': 'gerotor_ros.nodes.player',
     'recorder': 'gerotor_ros.nodes.recorder',

@@ -139,6 +139,9 @@ class RecorderNode(GerotorNode):
 
     def destroy_node(self) -> None:
         """Finish the bag (metadata.yaml) before the node goes."""
+        if not hasattr(self, 'writer'):  # construction failed: nothing to finish
+            super().destroy_node()
+            return
         self.writer.close()
         counts = ', '.join(f'{t} {n}' for t, n in sorted(self.writer.counts.items()))
         # The ROS context may already be shut down (SIGINT): print rather than log.

@@ -1,0 +1,147 @@
+"""``daq`` node: real sources on the ``daq/frames`` contract (NI-DAQmx, sound card, files).
+
+Publishes ``daq/frames`` and the latched ``daq/info`` exactly like ``sim_rig``. The ``file``
+back end streams a WAV/FLAC, TDMS or CSV recording paced at ``rate_factor`` times real time;
+the hardware back ends read hardware-timed blocks in a thread. A missing library, driver or
+device stops the node at start-up with one line saying what to install (exit code 2).
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from rclpy.clock import Clock, ClockType  # type: ignore[attr-defined]
+from sensor_msgs.msg import PointCloud2
+from std_msgs.msg import String
+
+from gerotor_ros.core.errors import ParameterError
+from gerotor_ros.core.params import ParamSet, ParamSpec
+from gerotor_ros.core.sources import (
+    FileSource,
+    NidaqmxSource,
+    SoundCardSource,
+    SourceError,
+    parse_channel_map,
+)
+from gerotor_ros.ros import qos
+from gerotor_ros.ros.frames import frames_message, info_message
+from gerotor_ros.ros.node import GerotorNode, NodeFinishedError, run_node
+
+SPECS = ParamSet(
+    [
+        ParamSpec('backend', 'file', '', 'Where the samples come from', choices=('file', 'nidaqmx', 'sounddevice')),
+        ParamSpec('channel_map', ['accel_x:m/s^2:0:1.0', 'tach:V:1:1.0'], '', 'name:unit:source[:scale[:sensitivity_mv]] per channel (README, "daq")'),
+        ParamSpec('file', 'recording.wav', '', 'Recording for the file back end (.wav, .flac, .tdms, .csv)'),
+        ParamSpec('sample_rate_hz', 51200.0, 'Hz', 'Sample rate (hardware; files without their own rate); 0 = from the file', 0.0, 1e7),
+        ParamSpec('block_size', 1024, 'samples', 'Samples per daq/frames message', 16, 65536),
+        ParamSpec('rate_factor', 1.0, '', 'File back end: speed relative to real time', 0.01, 1000.0),
+        ParamSpec('loop', False, '', 'File back end: start again at the end (stamps keep counting)'),
+        ParamSpec('device', '', '', 'Sound card name (sounddevice); empty = default'),
+        ParamSpec('frame_id', 'pump_housing', '', 'header.frame_id of the frames'),
+        ParamSpec('wait_for_subscribers', 0, '', 'File back end: start only when daq/frames has this many subscribers (at most 30 s)', 0, 1000),
+    ]
+)  # fmt: skip
+
+
+class DaqNode(GerotorNode):
+    """Adapter: a source's blocks -> daq/frames."""
+
+    SPECS = SPECS
+
+    def __init__(self) -> None:
+        super().__init__('daq')
+        p = self.params
+        try:
+            self.channels = parse_channel_map(p['channel_map'])
+            self.source = self._open(p)
+        except SourceError as exc:
+            raise ParameterError(str(exc)) from None
+        self.info = self.source.info
+        self.fs = self.info.sample_rate_hz
+        self.frames_pub = self.create_publisher(PointCloud2, 'daq/frames', qos.STREAM)
+        self.info_pub = self.create_publisher(String, 'daq/info', qos.LATCHED)
+        self.info_pub.publish(info_message(self.info))
+        self.names = [c.name for c in self.channels]
+        self.index = 0
+        self.t0_ns = self.get_clock().now().nanoseconds
+        self.get_logger().info(
+            f'{p["backend"]}: {self.names} at {self.fs:g} Hz, blocks of {p["block_size"]}'
+        )
+        if p['backend'] == 'file':
+            self._blocks = self.source.blocks()
+            self._start: float | None = None
+            self._wait_since: float | None = None
+            period = max(p['block_size'] / self.fs / p['rate_factor'] / 4, 1e-3)
+            self.create_timer(period, self._tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        else:
+            self._stop = threading.Event()
+            self._thread = threading.Thread(target=self._acquire, daemon=True)
+            self._thread.start()
+
+    def _open(self, p: dict[str, Any]) -> Any:
+        if p['backend'] == 'file':
+            return FileSource(Path(p['file']), self.channels, p['block_size'], p['sample_rate_hz'])
+        if not p['sample_rate_hz'] > 0:
+            raise SourceError('hardware back ends need sample_rate_hz > 0')
+        if p['backend'] == 'nidaqmx':
+            return NidaqmxSource(self.channels, p['sample_rate_hz'], p['block_size'])
+        return SoundCardSource(self.channels, p['sample_rate_hz'], p['block_size'], p['device'])
+
+    def _publish(self, block: np.ndarray) -> None:
+        stamp = self.t0_ns + round(self.index * 1e9 / self.fs)
+        self.frames_pub.publish(frames_message(block, self.names, stamp, self.params['frame_id']))
+        self.index += block.shape[0]
+
+    def _tick(self) -> None:
+        now = time.monotonic()
+        p = self.params
+        if self._start is None:
+            want = p['wait_for_subscribers']
+            if want and self.frames_pub.get_subscription_count() < want:
+                self._wait_since = self._wait_since or now
+                if now - self._wait_since < 30.0:
+                    return
+            self._start = now
+            self.t0_ns = self.get_clock().now().nanoseconds
+        due = (now - self._start) * p['rate_factor'] * self.fs
+        for _ in range(8):
+            if self.index > due:
+                return
+            block = next(self._blocks, None)
+            if block is None:
+                if not p['loop']:
+                    raise NodeFinishedError(f'published {self.index} samples of {p["file"]}')
+                self._blocks = self.source.blocks()
+                block = next(self._blocks)
+            self._publish(block)  # the file's last block may be shorter: width says so
+
+    def _acquire(self) -> None:
+        self.t0_ns = self.get_clock().now().nanoseconds
+        while not self._stop.is_set():
+            try:
+                self._publish(self.source.read())
+            except Exception as exc:  # a device that stops is reported, the node stays up
+                self.report_error(f'acquisition failed: {exc}', 'acquisition error')
+                time.sleep(1.0)
+
+    def destroy_node(self) -> None:
+        """Stop the acquisition before the node goes."""
+        # A node whose construction failed (no device) is destroyed too: check what exists.
+        if hasattr(self, '_stop'):
+            self._stop.set()
+        if hasattr(self, 'source') and self.params['backend'] != 'file':
+            self.source.close()
+        super().destroy_node()
+
+
+def main(args: list[str] | None = None) -> int:
+    """Run the daq node (console script)."""
+    return run_node(DaqNode, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
