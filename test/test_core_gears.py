@@ -13,6 +13,7 @@ from gerotor_ros.core.gears import (
     Material,
     fourier_series,
     hertz_stiffness,
+    idler_mesh_phase,
     iso1328_tolerances_um,
     mesh_geometry,
     pe_mesh_stiffness,
@@ -140,3 +141,12 @@ def test_iso_1328_grades_scale_by_root_two_and_grade_5_is_the_formula():
 def test_bad_gear_data_is_rejected_clearly(make, message):
     with pytest.raises(ParameterError, match=message):
         make()
+
+
+def test_idler_mesh_phase_of_the_150_degree_layout_and_its_sensitivity():
+    # model_spec 2.8: gamma = 0.387 for the section-3 gears at a 150 deg layout; one degree
+    # of layout moves gamma by z2 / 360.
+    gamma = idler_mesh_phase(G2, G3, math.radians(150.0))
+    assert gamma == pytest.approx(0.387, abs=1e-3)
+    step = idler_mesh_phase(G2, G3, math.radians(151.0)) - gamma
+    assert step == pytest.approx(31 / 360, rel=1e-9)

@@ -215,3 +215,68 @@ def test_tsa_node_reports_a_nan_block_skips_it_and_keeps_running(launch, ros_cli
     assert len(speeds) >= 10
     assert speeds[2] == pytest.approx(1000.0, rel=1e-3)
     assert speeds[-1] == pytest.approx(1000.0, rel=1e-3)  # tracking resumed after the NaN block
+
+
+def test_detector_services_acknowledge_a_latched_alarm_and_relearn(launch, ros_client):
+    from sensor_msgs.msg import JointState
+    from std_srvs.srv import Trigger
+
+    from gerotor_ros.ros import qos
+    from gerotor_ros.ros.frames import ns_to_stamp
+
+    node = launch(
+        'detector', '-p', 'backlash_impact.latch:=true', '-p', 'backlash_impact.enter_delay_s:=0.0'
+    )
+    watcher = Watcher(ros_client)
+    features = ros_client.node.create_publisher(JointState, '/gerotor/monitor/accel_x', qos.STREAM)
+    from sensor_msgs.msg import PointCloud2
+    from std_msgs.msg import String
+
+    from gerotor_ros.ros.frames import frames_message
+
+    info = ros_client.node.create_publisher(String, '/gerotor/daq/info', qos.LATCHED)
+    frames = ros_client.node.create_publisher(PointCloud2, '/gerotor/daq/frames', qos.STREAM)
+    info.publish(String(data=json.dumps({'sample_rate_hz': FS, 'block_size': 1024, 'source': 'file',
+                                         'channels': [{'name': 'accel_x', 'unit': 'm/s^2'}]})))  # fmt: skip
+    noise = np.random.default_rng(0).standard_normal((1024, 1)).astype(np.float32)
+    ack = ros_client.node.create_client(Trigger, '/gerotor/detector/acknowledge')
+    relearn = ros_client.node.create_client(Trigger, '/gerotor/detector/relearn_baseline')
+    assert ros_client.spin_until(
+        lambda: (
+            ack.service_is_ready()
+            and features.get_subscription_count() > 0
+            and frames.get_subscription_count() > 0
+        )
+    ), node.stderr
+    ros_client.spin_for(0.3)
+    watcher.first_stamp_ns = 0
+
+    def send(t, kurtosis):
+        # Frames keep the detector's data fresh (not STALE); the features drive the rule.
+        frames.publish(frames_message(noise, ['accel_x'], round(t * 1e9), 'rig'))
+        msg = JointState(name=['speed_rpm', 'kurtosis'], position=[700.0, kurtosis])
+        msg.header.stamp = ns_to_stamp(round(t * 1e9))
+        features.publish(msg)
+        ros_client.spin_for(0.05)
+
+    for k in range(3):  # data flowing before the first features, as in a running rig
+        frames.publish(frames_message(noise, ['accel_x'], round(k * 1024 * 1e9 / FS), 'rig'))
+    ros_client.spin_for(0.3)
+    send(0.0, 12.0)
+    send(0.3, 12.0)
+    assert ros_client.spin_until(
+        lambda: 'ERROR' in [lv for lv, _ in watcher.changes('gerotor/backlash_impact')]
+    )
+    for k in range(10):
+        send(1.0 + 0.3 * k, 2.0)  # back to normal: the latched alarm stays
+    assert [lv for lv, _ in watcher.changes('gerotor/backlash_impact')][-1] == 'ERROR'
+    future = ack.call_async(Trigger.Request())
+    assert ros_client.spin_until(future.done)
+    assert future.result().success and '1 alarm(s) reset' in future.result().message
+    assert ros_client.spin_until(
+        lambda: watcher.changes('gerotor/backlash_impact')[-1][0] in ('OK', 'STALE')
+    )
+    future = relearn.call_async(Trigger.Request())
+    assert ros_client.spin_until(future.done)
+    assert not future.result().success and 'baseline_s = 0' in future.result().message
+    node.assert_alive()

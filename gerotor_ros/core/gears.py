@@ -441,3 +441,25 @@ def iso1328_tolerances_um(
         'F_r': 0.8 * big_fp,
     }
     return {key: value * scale for key, value in values.items()}
+
+
+def idler_mesh_phase(idler: Gear, output_gear: Gear, layout_angle_rad: float) -> float:
+    """Return gamma, the mesh-cycle offset of mesh 2-3 against mesh 1-2 (model_spec 2.8).
+
+    gamma = frac{ z2 (psi + 2 alpha_w + 2 alpha2) / (2 pi) - (d_A12 + d_B23) / p_b }, with psi
+    the angle at the idler centre from O2->O3 to O2->O1 (counter-clockwise idler), alpha2 the
+    idler's half base-tooth angle (the opposite-flank term), d_A12 = sqrt(r_a2^2 - r_b2^2) the
+    start of mesh 1-2 from the idler's tangent point and d_B23 = a23 sin(alpha_w) -
+    sqrt(r_a3^2 - r_b3^2) that of mesh 2-3. Very sensitive to the layout: one degree of psi
+    moves gamma by z2 / 360.
+    """
+    geom23 = mesh_geometry(idler, output_gear)
+    alpha_w = geom23.working_pressure_angle_rad
+    d_a12 = math.sqrt(idler.tip_radius_m**2 - idler.base_radius_m**2)
+    d_b23 = geom23.center_distance_m * math.sin(alpha_w) - math.sqrt(
+        output_gear.tip_radius_m**2 - output_gear.base_radius_m**2
+    )
+    z2 = idler.teeth
+    value = z2 * (layout_angle_rad + 2 * alpha_w + 2 * idler.half_base_angle_rad) / (2 * math.pi)
+    value -= (d_a12 + d_b23) / idler.base_pitch_m
+    return value % 1.0
