@@ -1,5 +1,9 @@
 """The fixed topics of the contract (../shared/DESIGN.md) and their message types."""
 
+FRAMES_TOPIC = '/gerotor/daq/frames'
+INFO_TOPIC = '/gerotor/daq/info'
+ENCODER_TOPIC = '/gerotor/encoder/joint_states'
+
 STANDARD_TOPICS = {
     '/gerotor/daq/frames': 'sensor_msgs/msg/PointCloud2',
     '/gerotor/daq/info': 'std_msgs/msg/String',

@@ -19,18 +19,24 @@ def _gerotor(*args, cwd):
     return subprocess.run([str(BIN / 'gerotor'), *args], capture_output=True, text=True, cwd=cwd)
 
 
-def test_a_rosbags_only_bag_is_replayed_with_the_right_speed_and_levels(tmp_path):
-    names, samples = synthetic_stream(6.0, 1200.0, amplitude=2.0)
-    write_bag(tmp_path / 'bag', names, samples)
-    done = _gerotor(
+def _replay(tmp_path, model_seconds):
+    """Run ``gerotor replay`` on tmp_path/bag into tmp_path/rep."""
+    out = tmp_path / 'rep'
+    return _gerotor(
         'replay',
         str(tmp_path / 'bag'),
         '--out',
-        str(tmp_path / 'rep'),
+        str(out),
         '--model-seconds',
-        '2',
+        str(model_seconds),
         cwd=tmp_path,
     )
+
+
+def test_a_rosbags_only_bag_is_replayed_with_the_right_speed_and_levels(tmp_path):
+    names, samples = synthetic_stream(6.0, 1200.0, amplitude=2.0)
+    write_bag(tmp_path / 'bag', names, samples)
+    done = _replay(tmp_path, 2)
     assert done.returncode == 0, done.stderr
     report = json.loads((tmp_path / 'rep' / 'report.json').read_text())
     assert report['operating_point']['input_speed_rpm'] == pytest.approx(1200.0, rel=1e-3)
@@ -74,15 +80,7 @@ def test_a_truncated_bag_gives_partial_results_and_says_so(tmp_path):
     write_bag(tmp_path / 'bag', names, samples)
     mcap = next((tmp_path / 'bag').glob('*.mcap'))
     os.truncate(mcap, int(mcap.stat().st_size * 0.7))
-    done = _gerotor(
-        'replay',
-        str(tmp_path / 'bag'),
-        '--out',
-        str(tmp_path / 'rep'),
-        '--model-seconds',
-        '0',
-        cwd=tmp_path,
-    )
+    done = _replay(tmp_path, 0)
     assert done.returncode == 0, done.stderr
     assert 'recovering what is readable' in done.stderr
     report = json.loads((tmp_path / 'rep' / 'report.json').read_text())

@@ -8,8 +8,11 @@ import sys
 
 PROBE = r"""
 import importlib, json, pkgutil, sys
+import gerotor_ros.bag as bag
 import gerotor_ros.core as core
 names = [m.name for m in pkgutil.walk_packages(core.__path__, 'gerotor_ros.core.')]
+names += [m.name for m in pkgutil.walk_packages(bag.__path__, 'gerotor_ros.bag.')]
+names += ['gerotor_ros.specs', 'gerotor_ros.topics', 'gerotor_ros.paths', 'gerotor_ros.study']
 for name in names:
     importlib.import_module(name)
 ros = sorted(m for m in sys.modules
@@ -20,10 +23,11 @@ print(json.dumps({'modules': names, 'ros': ros}))
 """
 
 
-def test_importing_every_core_module_loads_no_ros_module():
+def test_importing_the_core_and_the_offline_bag_tools_loads_no_ros_module():
     out = subprocess.run(
         [sys.executable, '-c', PROBE], capture_output=True, text=True, check=True
     ).stdout
     result = json.loads(out)
     assert 'gerotor_ros.core.params' in result['modules']
+    assert 'gerotor_ros.bag.replay' in result['modules']
     assert result['ros'] == []

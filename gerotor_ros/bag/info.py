@@ -10,9 +10,8 @@ from gerotor_ros.bag.errors import BagError
 from gerotor_ros.bag.store import BagContents, bag_parts, deserialize, read_messages, typestore
 from gerotor_ros.core.errors import SignalError
 from gerotor_ros.core.stream import StreamInfo
-
-FRAMES = '/gerotor/daq/frames'
-INFO = '/gerotor/daq/info'
+from gerotor_ros.topics import FRAMES_TOPIC as FRAMES
+from gerotor_ros.topics import INFO_TOPIC as INFO
 
 
 def bag_info(path: Path) -> dict[str, Any]:

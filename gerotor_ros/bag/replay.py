@@ -38,11 +38,12 @@ from gerotor_ros.specs import (
     monitor_config,
     rule_config,
 )
+from gerotor_ros.topics import ENCODER_TOPIC as ENCODER
+from gerotor_ros.topics import FRAMES_TOPIC as FRAMES
+from gerotor_ros.topics import INFO_TOPIC as INFO
 
 FloatArray = NDArray[np.float64]
-FRAMES = '/gerotor/daq/frames'
-INFO = '/gerotor/daq/info'
-ENCODER = '/gerotor/encoder/joint_states'
+
 SCHEMA_VERSION = 1
 
 
