@@ -134,6 +134,11 @@ def run_up(
     import gerotor_ros.ros  # noqa: F401  (environment before rclpy)
     from gerotor_ros.ros import qos
 
+    # SIGTERM (a service manager, `timeout`) must stop the children too, as Ctrl-C does.
+    def on_term(signum: int, frame: Any) -> None:
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGTERM, on_term)
     sim_args = ['-p', f'rate_factor:={rate_factor}']
     if duration_s:
         sim_args += ['-p', f'duration_s:={duration_s}']
@@ -211,6 +216,7 @@ def run_up(
     except KeyboardInterrupt:
         print('\nstopping...', file=stream)
     finally:
+        signal.signal(signal.SIGTERM, previous)
         codes = stop_graph(procs)
         executor.shutdown()
         node.destroy_node()

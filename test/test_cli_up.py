@@ -1,0 +1,69 @@
+"""``gerotor up`` as a user runs it: the whole graph, a bag, alerts, and Ctrl-C."""
+
+from __future__ import annotations
+
+import signal
+import subprocess
+import time
+
+from conftest import BIN
+
+
+def test_up_runs_a_scenario_records_it_and_reports_the_alerts(ros_env, tmp_path):
+    bag = tmp_path / 'bag'
+    done = subprocess.run(
+        [str(BIN / 'gerotor'), 'up', 'backlash_impacts', '--duration', '3', '--out', str(tmp_path / 'up'),
+         '--record', str(bag)],
+        capture_output=True, text=True, env=ros_env, timeout=120,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert (
+        'ALERT gerotor/backlash_impact: ERROR' in done.stdout
+        or 'ALERT gerotor/backlash_impact: WARN' in done.stdout
+    )
+    assert "'sim_rig': 0" in done.stdout
+    from gerotor_ros.bag.info import bag_info
+
+    info = bag_info(bag)
+    assert info['topics']['/gerotor/daq/frames']['count'] == 150  # 3 s, nothing lost
+    assert info['gaps'] == []
+    assert info['topics']['/gerotor/alerts']['count'] >= 1
+
+
+def test_ctrl_c_stops_every_node_cleanly(ros_env, tmp_path):
+    proc = subprocess.Popen(
+        [str(BIN / 'gerotor'), 'up', 'healthy_700', '--out', str(tmp_path / 'up')],
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=ros_env,
+    )  # fmt: skip
+    lines = []
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline:
+        line = proc.stdout.readline()
+        lines.append(line)
+        if '700 rpm' in line and 'OK' in line:
+            break
+    proc.send_signal(signal.SIGINT)
+    out, _ = proc.communicate(timeout=30)
+    text = ''.join(lines) + out
+    assert proc.returncode == 0, text
+    assert 'stopped: exit codes' in text and 'nodes failed' not in text
+    assert _processes_in_domain(ros_env['ROS_DOMAIN_ID']) == []
+
+
+def _processes_in_domain(domain: str) -> list[str]:
+    """Return the command lines of live processes started with this test's ROS_DOMAIN_ID."""
+    import os
+    from pathlib import Path
+
+    found = []
+    for proc in Path('/proc').iterdir():
+        if not proc.name.isdigit() or int(proc.name) == os.getpid():
+            continue
+        try:
+            env = (proc / 'environ').read_bytes().split(b'\0')
+            cmd = (proc / 'cmdline').read_bytes().replace(b'\0', b' ').decode()
+        except OSError:
+            continue
+        if f'ROS_DOMAIN_ID={domain}'.encode() in env and '/bin/' in cmd:
+            found.append(cmd)
+    return found
