@@ -120,13 +120,19 @@ def _wait_for_subscribers(client, procs):
     client.spin_for(0.5)
 
 
+def _run_scenario(launch, client, scenario: str, duration: float, settle_s: float):
+    """Start tsa + detector, then the scenario's source; return the watcher and monitors."""
+    watcher = Watcher(client)
+    procs = _graph(launch, scenario, duration)
+    _wait_for_subscribers(client, procs)
+    source = _start_source(launch, scenario, duration)
+    _spin_while_running(client, source)
+    client.spin_for(settle_s)
+    return watcher, procs
+
+
 def test_cavitation_alert_rises_within_3_s_of_onset_and_never_before(launch, ros_client):
-    watcher = Watcher(ros_client)
-    procs = _graph(launch, 'cavitation_onset', 11.0)
-    _wait_for_subscribers(ros_client, procs)
-    source = _start_source(launch, 'cavitation_onset', 11.0)
-    _spin_while_running(ros_client, source)
-    ros_client.spin_for(2.0)
+    watcher, procs = _run_scenario(launch, ros_client, 'cavitation_onset', 11.0, settle_s=2.0)
     for p in procs:
         p.assert_alive()
     onset_s = 7.5  # the ramp 2000 -> 3000 rpm from 5 s to 10 s passes 2500 rpm at 7.5 s
@@ -138,12 +144,7 @@ def test_cavitation_alert_rises_within_3_s_of_onset_and_never_before(launch, ros
 
 
 def test_backlash_impacts_raise_their_alert_and_cavitation_stays_ok_then_stale(launch, ros_client):
-    watcher = Watcher(ros_client)
-    procs = _graph(launch, 'backlash_impacts', 4.0)
-    _wait_for_subscribers(ros_client, procs)
-    source = _start_source(launch, 'backlash_impacts', 4.0)
-    _spin_while_running(ros_client, source)
-    ros_client.spin_for(1.0)
+    watcher, procs = _run_scenario(launch, ros_client, 'backlash_impacts', 4.0, settle_s=1.0)
     backlash = watcher.changes('gerotor/backlash_impact')
     assert any(level in ('WARN', 'ERROR') for level, _ in backlash), backlash
     assert all(level in ('OK', 'STALE') for level, _ in watcher.changes('gerotor/cavitation'))
