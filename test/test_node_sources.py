@@ -159,6 +159,19 @@ def test_the_nidaqmx_channel_plan_fits_the_library_api():
         nidaqmx_plan(parse_channel_map(['accel_x:m/s^2:Dev1/ai0']), FS)
 
 
+def test_the_nidaqmx_encoder_plan_fits_the_library_api(launch):
+    from nidaqmx.task._timing import Timing
+    from nidaqmx.task.collections._ci_channel_collection import CIChannelCollection
+
+    from gerotor_ros.core.sources import nidaqmx_encoder_plan
+
+    plan = nidaqmx_encoder_plan('Dev1/ctr0', 1024, 1000.0, '/Dev1/ai/SampleClock')
+    inspect.signature(CIChannelCollection.add_ci_ang_encoder_chan).bind(None, **plan['channel'])
+    inspect.signature(Timing.cfg_samp_clk_timing).bind(None, **plan['timing'])
+    node = launch('encoder', '-p', 'source:=nidaqmx')
+    assert node.wait() == 2 and 'NI-DAQmx driver not found' in node.stderr
+
+
 def test_encoder_from_the_tach_channel_gives_angle_and_speed(launch, ros_client):
     from sensor_msgs.msg import JointState, PointCloud2
     from std_msgs.msg import String

@@ -339,6 +339,35 @@ def nidaqmx_plan(
     return plan
 
 
+def nidaqmx_encoder_plan(
+    counter: str, lines: int, rate_hz: float, clock_source: str
+) -> dict[str, Any]:
+    """Return the NI-DAQmx configuration of an angular encoder on ``counter`` (no driver needed).
+
+    x4 quadrature decoding in radians, sampled by ``clock_source`` (a counter input needs an
+    external sample clock, e.g. ``/Dev1/ai/SampleClock`` of a running AI task) at ``rate_hz``.
+    """
+    import nidaqmx.constants as c
+
+    if lines < 1:
+        raise SourceError(f'encoder lines must be >= 1, got {lines}')
+    return {
+        'channel': dict(
+            counter=counter,
+            decoding_type=c.EncoderType.X_4,
+            units=c.AngleUnits.RADIANS,
+            pulses_per_rev=lines,
+            initial_angle=0.0,
+        ),
+        'timing': dict(
+            rate=rate_hz,
+            source=clock_source,
+            sample_mode=c.AcquisitionType.CONTINUOUS,
+            samps_per_chan=max(int(rate_hz), 1000),
+        ),
+    }
+
+
 class NidaqmxSource:
     """Hardware-timed continuous acquisition on an NI-DAQmx device."""
 

@@ -7,7 +7,8 @@ Sources (``source`` parameter):
 - ``serial``: a counter on a serial line (pyserial) sending ``<time_us>,<count>\\n`` lines
   (time in microseconds of the device's clock, cumulative count; ``counts_per_rev`` counts
   per revolution);
-- ``nidaqmx``: an NI counter input in angular-encoder mode (needs the NI-DAQmx driver).
+- ``nidaqmx``: an NI counter input in angular-encoder mode, x4 decoding, sampled by
+  ``sample_clock`` at ``rate_hz`` (needs the NI-DAQmx driver).
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ from sensor_msgs.msg import JointState
 from gerotor_ros.core.errors import ParameterError, SignalError
 from gerotor_ros.core.params import ParamSet, ParamSpec
 from gerotor_ros.core.signal.order import TachDetector
+from gerotor_ros.core.sources import nidaqmx_encoder_plan
 from gerotor_ros.core.stream import StreamInfo
 from gerotor_ros.ros import qos
 from gerotor_ros.ros.frames import ns_to_stamp
@@ -40,6 +42,9 @@ SPECS = ParamSet(
         ParamSpec('serial_baud', 115200, 'baud', 'Serial line speed', 300, 10000000),
         ParamSpec('counts_per_rev', 4096, '', 'Counts per revolution (serial, nidaqmx: 4 x lines)', 1, 1 << 30),
         ParamSpec('counter', 'Dev1/ctr0', '', 'NI counter of the encoder (source nidaqmx)'),
+        ParamSpec('encoder_lines', 1024, '', 'Lines of the encoder (source nidaqmx, x4 decoding)', 1, 1 << 24),
+        ParamSpec('sample_clock', '/Dev1/ai/SampleClock', '', 'Sample clock terminal of the counter (source nidaqmx)'),
+        ParamSpec('rate_hz', 1000.0, 'Hz', 'Encoder readings per second (source nidaqmx)', 1.0, 1e6),
     ]
 )  # fmt: skip
 
@@ -144,7 +149,7 @@ class EncoderNode(GerotorNode):
     def _open_nidaqmx(self, p: dict[str, Any]) -> None:
         try:
             import nidaqmx
-            from nidaqmx.errors import DaqNotFoundError
+            from nidaqmx.errors import DaqError, DaqNotFoundError
         except ImportError:
             raise ParameterError(
                 'the nidaqmx source needs the nidaqmx package: pip install nidaqmx'
@@ -155,7 +160,36 @@ class EncoderNode(GerotorNode):
             raise ParameterError(
                 'NI-DAQmx driver not found: install it from ni.com (Linux: python -m nidaqmx installdriver)'
             ) from None
-        raise ParameterError(f'no NI counter {p["counter"]} could be configured on this machine')
+        plan = nidaqmx_encoder_plan(
+            p['counter'], p['encoder_lines'], p['rate_hz'], p['sample_clock']
+        )
+        try:
+            self.task.ci_channels.add_ci_ang_encoder_chan(**plan['channel'])
+            self.task.timing.cfg_samp_clk_timing(**plan['timing'])
+            self.task.start()
+        except DaqError as exc:
+            self.task.close()
+            raise ParameterError(f'NI counter {p["counter"]} could not start: {exc}') from None
+        self._stop = threading.Event()
+        threading.Thread(target=self._read_counter, daemon=True).start()
+
+    def _read_counter(self) -> None:
+        rate = self.params['rate_hz']
+        t0 = self.get_clock().now().nanoseconds
+        k = 0
+        while not self._stop.is_set():
+            try:
+                angles = self.task.read(
+                    number_of_samples_per_channel=max(int(rate / 20), 1), timeout=5.0
+                )
+            except Exception as exc:  # a counter that stops is reported, the node stays up
+                self.report_error(f'counter read failed: {exc}', 'counter error')
+                self._stop.wait(1.0)
+                continue
+            for theta in np.atleast_1d(angles):
+                # Hardware-timed: reading k is at k / rate after the start.
+                self._publish(t0 + round(k * 1e9 / rate), float(theta))
+                k += 1
 
     # -- common ---------------------------------------------------------------------------
     def _publish(self, stamp_ns: int, theta: float) -> None:
