@@ -128,7 +128,7 @@ def run_up(
     """Run the graph until Ctrl-C or the end of ``duration_s`` simulated seconds."""
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
-    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
     from sensor_msgs.msg import JointState
 
     import gerotor_ros.ros  # noqa: F401  (environment before rclpy)
@@ -144,56 +144,68 @@ def run_up(
         sim_args += ['-p', f'duration_s:={duration_s}']
     status = RigStatus()
     procs = start_graph(scenario, out / 'logs', sim_args, record)
-    context = rclpy.Context()
-    rclpy.init(context=context)
-    node = rclpy.create_node('gerotor_up', context=context)
-    executor = SingleThreadedExecutor(context=context)
-    executor.add_node(node)
-    start = time.monotonic()
-    # Wait until every monitor (and the recorder) is on the graph, then start the source.
-    wanted = {f'/gerotor/{n}' for n in procs}
-    deadline = time.monotonic() + 30.0
-    while time.monotonic() < deadline:
-        executor.spin_once(timeout_sec=0.1)
-        names = {ns.rstrip('/') + '/' + n for n, ns in node.get_node_names_and_namespaces()}
-        if wanted <= names:
-            break
-    executor.spin_once(timeout_sec=0.5)
-    # Every monitor and the recorder subscribe to daq/frames: the source waits for them all.
-    sim_args = [*sim_args, '-p', f'wait_for_subscribers:={len(procs)}']
-    procs = {'sim_rig': start_source(scenario, out / 'logs', sim_args), **procs}
-
-    def on_diag(msg: Any) -> None:
-        for s in msg.status:
-            status.states[s.name] = level_name(s.level)
-            if s.name == 'gerotor/sim_rig':
-                kv = {k.key: k.value for k in s.values}
-                status.simulated_s = float(kv.get('simulated_s', 'nan'))
-
-    def on_alerts(msg: Any) -> None:
-        for s in msg.status:
-            level = level_name(s.level)
-            status.alerts.append(Alert(s.name, level, s.message, time.monotonic() - start))
-            print(f'\nALERT {s.name}: {level} - {s.message}', file=stream, flush=True)
-
-    def on_monitor(msg: Any) -> None:
-        values = dict(zip(msg.name, msg.position))
-        status.speed_rpm = values.get('speed_rpm', math.nan)
-        status.levels = values
-
-    def on_mic(msg: Any) -> None:
-        values = dict(zip(msg.name, msg.position))
-        status.dba = values.get('dba', math.nan)
-
-    node.create_subscription(DiagnosticArray, '/diagnostics', on_diag, qos.EVENTS)
-    node.create_subscription(DiagnosticArray, '/gerotor/alerts', on_alerts, qos.EVENTS)
-    node.create_subscription(JointState, '/gerotor/monitor/accel_x', on_monitor, qos.STREAM)
-    node.create_subscription(JointState, '/gerotor/band_rms/mic', on_mic, qos.STREAM)
-    tty = stream.isatty()
-    last_print = 0.0
+    context = None
+    node = None
+    executor = None
     try:
+        context = rclpy.Context()
+        try:
+            # Ctrl-C is ours to handle (stop the children), not rclpy's.
+            from rclpy.signals import SignalHandlerOptions
+
+            rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
+        except (ImportError, TypeError):
+            rclpy.init(context=context)
+        node = rclpy.create_node('gerotor_up', context=context)
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(node)
+        start = time.monotonic()
+        # Wait until every monitor (and the recorder) is on the graph, then start the source.
+        wanted = {f'/gerotor/{n}' for n in procs}
+        deadline = time.monotonic() + 30.0
+        while time.monotonic() < deadline and context.ok():
+            executor.spin_once(timeout_sec=0.1)
+            names = {ns.rstrip('/') + '/' + n for n, ns in node.get_node_names_and_namespaces()}
+            if wanted <= names:
+                break
+        executor.spin_once(timeout_sec=0.5)
+        # Every monitor and the recorder subscribe to daq/frames: the source waits for them all.
+        sim_args = [*sim_args, '-p', f'wait_for_subscribers:={len(procs)}']
+        procs = {'sim_rig': start_source(scenario, out / 'logs', sim_args), **procs}
+
+        def on_diag(msg: Any) -> None:
+            for s in msg.status:
+                status.states[s.name] = level_name(s.level)
+                if s.name == 'gerotor/sim_rig':
+                    kv = {k.key: k.value for k in s.values}
+                    status.simulated_s = float(kv.get('simulated_s', 'nan'))
+
+        def on_alerts(msg: Any) -> None:
+            for s in msg.status:
+                level = level_name(s.level)
+                status.alerts.append(Alert(s.name, level, s.message, time.monotonic() - start))
+                print(f'\nALERT {s.name}: {level} - {s.message}', file=stream, flush=True)
+
+        def on_monitor(msg: Any) -> None:
+            values = dict(zip(msg.name, msg.position))
+            status.speed_rpm = values.get('speed_rpm', math.nan)
+            status.levels = values
+
+        def on_mic(msg: Any) -> None:
+            values = dict(zip(msg.name, msg.position))
+            status.dba = values.get('dba', math.nan)
+
+        node.create_subscription(DiagnosticArray, '/diagnostics', on_diag, qos.EVENTS)
+        node.create_subscription(DiagnosticArray, '/gerotor/alerts', on_alerts, qos.EVENTS)
+        node.create_subscription(JointState, '/gerotor/monitor/accel_x', on_monitor, qos.STREAM)
+        node.create_subscription(JointState, '/gerotor/band_rms/mic', on_mic, qos.STREAM)
+        tty = stream.isatty()
+        last_print = 0.0
         while True:
             executor.spin_once(timeout_sec=0.1)
+            if not context.ok():
+                # rclpy's own SIGINT handler shut the context down: that is a Ctrl-C too.
+                raise KeyboardInterrupt
             now = time.monotonic()
             if now - last_print >= (0.5 if tty else 2.0):
                 last_print = now
@@ -213,14 +225,17 @@ def run_up(
             if dead:
                 print(f'\nnode(s) {", ".join(dead)} stopped; see {out / "logs"}', file=stream)
                 break
-    except KeyboardInterrupt:
+    except (KeyboardInterrupt, ExternalShutdownException):
         print('\nstopping...', file=stream)
     finally:
         signal.signal(signal.SIGTERM, previous)
         codes = stop_graph(procs)
-        executor.shutdown()
-        node.destroy_node()
-        context.try_shutdown()
+        if executor is not None:
+            executor.shutdown()
+        if node is not None:
+            node.destroy_node()
+        if context is not None:
+            context.try_shutdown()
     bad = {n: c for n, c in codes.items() if c not in (0, -2, 130)}
     print(('\n' if tty else '') + f'stopped: exit codes {codes}', file=stream)
     if bad:

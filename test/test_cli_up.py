@@ -67,3 +67,16 @@ def _processes_in_domain(domain: str) -> list[str]:
         if f'ROS_DOMAIN_ID={domain}'.encode() in env and '/bin/' in cmd:
             found.append(cmd)
     return found
+
+
+def test_ctrl_c_during_start_up_stops_everything_too(ros_env, tmp_path):
+    proc = subprocess.Popen(
+        [str(BIN / 'gerotor'), 'up', 'healthy_700', '--out', str(tmp_path / 'up')],
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=ros_env,
+    )  # fmt: skip
+    time.sleep(1.5)  # the monitors are still starting; the source is not up yet
+    proc.send_signal(signal.SIGINT)
+    out, _ = proc.communicate(timeout=30)
+    assert proc.returncode == 0, out
+    time.sleep(0.5)
+    assert _processes_in_domain(ros_env['ROS_DOMAIN_ID']) == []
