@@ -143,6 +143,7 @@ def run_up(
     if duration_s:
         sim_args += ['-p', f'duration_s:={duration_s}']
     status = RigStatus()
+    tty = stream.isatty()
     procs = start_graph(scenario, out / 'logs', sim_args, record)
     context = None
     node = None
@@ -199,7 +200,6 @@ def run_up(
         node.create_subscription(DiagnosticArray, '/gerotor/alerts', on_alerts, qos.EVENTS)
         node.create_subscription(JointState, '/gerotor/monitor/accel_x', on_monitor, qos.STREAM)
         node.create_subscription(JointState, '/gerotor/band_rms/mic', on_mic, qos.STREAM)
-        tty = stream.isatty()
         last_print = 0.0
         while True:
             executor.spin_once(timeout_sec=0.1)
