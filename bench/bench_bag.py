@@ -11,6 +11,8 @@ Run: ``.venv/bin/python bench/bench_bag.py``.
 
 from __future__ import annotations
 
+import gerotor_ros  # noqa: F401  (first: one BLAS thread per process, set before numpy loads)
+
 import json
 import os
 import resource
@@ -25,7 +27,6 @@ import numpy as np
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
-import gerotor_ros  # noqa: F401
 from gerotor_ros.core.model import SpeedProfile
 from gerotor_ros.core.model_params import ModelParams
 from gerotor_ros.core.rig import SimulatedRig

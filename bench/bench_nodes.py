@@ -13,6 +13,8 @@ CPU and resident memory come from /proc of each node process; latency is the arr
 
 from __future__ import annotations
 
+import gerotor_ros  # noqa: F401  (first: one BLAS thread per process, set before numpy loads)
+
 import argparse
 import os
 import subprocess
@@ -23,7 +25,6 @@ from pathlib import Path
 
 import numpy as np
 
-import gerotor_ros  # noqa: F401
 import gerotor_ros.ros  # noqa: F401
 from gerotor_ros.ros.runtime import FAST_DISCOVERY_PROFILE
 

@@ -13,13 +13,14 @@ Run: ``.venv/bin/python bench/bench_signal.py``. Measured in one run:
 
 from __future__ import annotations
 
+import gerotor_ros  # noqa: F401  (first: one BLAS thread per process, set before numpy loads)
+
 import time
 
 import numpy as np
 from scipy import signal as sps
 from scipy.interpolate import PchipInterpolator
 
-import gerotor_ros  # noqa: F401  (one BLAS thread, before numpy)
 from gerotor_ros.core.model import SpeedProfile
 from gerotor_ros.core.model_params import ModelParams
 from gerotor_ros.core.monitor import AngleSource, ChannelMonitor, MonitorConfig
