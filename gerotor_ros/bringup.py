@@ -230,8 +230,10 @@ def run_up(
     finally:
         signal.signal(signal.SIGTERM, previous)
         codes = stop_graph(procs)
+        # An interrupt inside a callback can leave the executor waiting for that callback:
+        # bounded shutdown, so Ctrl-C never hangs here.
         if executor is not None:
-            executor.shutdown()
+            executor.shutdown(timeout_sec=1.0)
         if node is not None:
             node.destroy_node()
         if context is not None:

@@ -43,7 +43,7 @@ def test_ctrl_c_stops_every_node_cleanly(ros_env, tmp_path):
         if '700 rpm' in line and 'OK' in line:
             break
     proc.send_signal(signal.SIGINT)
-    out, _ = proc.communicate(timeout=30)
+    out, _ = proc.communicate(timeout=60)
     text = ''.join(lines) + out
     assert proc.returncode == 0, text
     assert 'stopped: exit codes' in text and 'nodes failed' not in text
@@ -74,9 +74,14 @@ def test_ctrl_c_during_start_up_stops_everything_too(ros_env, tmp_path):
         [str(BIN / 'gerotor'), 'up', 'healthy_700', '--out', str(tmp_path / 'up')],
         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=ros_env,
     )  # fmt: skip
-    time.sleep(1.5)  # the monitors are still starting; the source is not up yet
+    # Interrupt once the monitors are being started (their logs exist), before the source.
+    logs = tmp_path / 'up' / 'logs'
+    deadline = time.monotonic() + 60
+    while not (logs / 'detector.log').exists() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    time.sleep(0.3)
     proc.send_signal(signal.SIGINT)
-    out, _ = proc.communicate(timeout=30)
+    out, _ = proc.communicate(timeout=60)
     assert proc.returncode == 0, out
     time.sleep(0.5)
     assert _processes_in_domain(ros_env['ROS_DOMAIN_ID']) == []
