@@ -44,8 +44,6 @@ from gerotor_ros.topics import INFO_TOPIC as INFO
 
 FloatArray = NDArray[np.float64]
 
-SCHEMA_VERSION = 1
-
 
 def node_values(node: str) -> dict[str, Any]:
     """Return the validated parameters of ``node`` from its shipped config file."""

@@ -58,7 +58,6 @@ _P = (
     'motor', 'cm', 'Tin0', 'gated', 'ecc1', 'ecc2', 'ecc3', 'beta1', 'beta2', 'beta3',
     'prof_w0', 'prof_w1', 'prof_ts', 'prof_dt', 'iJ1', 'iJ2', 'iJ3', 'iJp', 'iJm',
 )  # fmt: skip
-_I = {name: i for i, name in enumerate(_P)}
 # Indices into the packed vector, spelled out so numba freezes them as constants.
 _rb1 = 0
 _rb2 = 1

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -25,6 +24,7 @@ from gerotor_ros.core.signal.order import (
     TachDetector,
     anti_alias_cutoff_hz,
     anti_alias_fir,
+    pulse_angles,
     train_shafts,
 )
 from gerotor_ros.core.signal.spectra import (
@@ -122,8 +122,7 @@ class AngleSource:
         """Feed tach samples; return the number of new pulses."""
         edges = self.detector.update(x)
         if edges.size:
-            theta = 2 * np.pi * (self.pulses + np.arange(edges.size)) / self.ppr
-            self.clock.add(edges, theta)
+            self.clock.add(edges, pulse_angles(edges.size, self.pulses, self.ppr))
             self.pulses += edges.size
         return int(edges.size)
 
@@ -330,21 +329,3 @@ class ChannelMonitor:
         if math.isfinite(lowest):
             self.angle.release(self, lowest)
         return out
-
-
-FRAME_VALUES = ('rms', 'rms0', 'rms1', 'rms2', 'kurtosis', 'crest_factor', 'mesh_h1', 'mesh_h2',
-                'mesh_h3', 'hr2', 'hr3', 'envelope_pump_line', 'envelope_pump_ratio')  # fmt: skip
-"""Names of the per-frame values (rms0 and later need the speed)."""
-
-
-def describe(features: FrameFeatures | TsaFeatures) -> dict[str, Any]:
-    """Return a JSON-ready summary of a feature record."""
-    if isinstance(features, FrameFeatures):
-        head: dict[str, Any] = {'start_index': features.start_index}
-    else:
-        head = {
-            'shaft': features.shaft,
-            'n_averages': features.n_averages,
-            'end_time_s': features.end_time_s,
-        }
-    return {**head, 'speed_rpm': features.speed_rpm, **features.values}

@@ -4,8 +4,6 @@ from __future__ import annotations
 
 from typing import Any
 
-import numpy as np
-
 from gerotor_ros.core.errors import ParameterError
 from gerotor_ros.core.model import Simulator, SpeedProfile, build_gear_train
 from gerotor_ros.core.model_params import ModelParams
@@ -94,8 +92,3 @@ class SimulatedRig:
         }
         document.update(extra or {})
         return StreamInfo(self.sensors.sample_rate_hz, self.block_size, channels, 'sim', document)
-
-
-def time_of_sample(index: int | np.ndarray, fs: float) -> Any:
-    """Return the simulated time (s) of DAQ sample ``index`` (sample k is at (k + 1) / fs)."""
-    return (np.asarray(index) + 1) / fs

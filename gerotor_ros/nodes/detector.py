@@ -48,6 +48,7 @@ class DetectorNode(GerotorNode):
         self.last_frames: Time | None = None
         self.last_features: Time | None = None
         self.speed = math.nan
+        self._was_stale = False  # alerts carries the change to STALE once
         self.create_service(Trigger, '~/acknowledge', self._acknowledge)
         self.create_service(Trigger, '~/relearn_baseline', self._relearn)
 
@@ -129,7 +130,7 @@ class DetectorNode(GerotorNode):
         stale = self._stale()
         statuses = [self._rule_status(rule) for rule in self.rules.values()]
         statuses += [self._sensor_status(name) for name in self.sensors]
-        if stale and not getattr(self, '_was_stale', False):
+        if stale and not self._was_stale:
             self.alerts_pub.publish(DiagnosticArray(status=statuses))
         self._was_stale = stale
         return statuses

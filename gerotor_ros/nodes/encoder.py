@@ -23,7 +23,7 @@ from sensor_msgs.msg import JointState
 
 from gerotor_ros.core.errors import ParameterError, SignalError
 from gerotor_ros.core.params import ParamSet, ParamSpec
-from gerotor_ros.core.signal.order import TachDetector
+from gerotor_ros.core.signal.order import TachDetector, pulse_angles
 from gerotor_ros.core.sources import nidaqmx_encoder_plan
 from gerotor_ros.core.stream import StreamInfo
 from gerotor_ros.ros import qos
@@ -102,10 +102,10 @@ class EncoderNode(GerotorNode):
             self.report_error(f'tach block dropped: {exc}')
             return
         start_ns = self.input.index_to_ns(self._origin_index)
-        for t in edges:
-            theta = 2 * math.pi * self.pulses / self.params['pulses_per_rev']
-            self.pulses += 1
-            self._publish(start_ns + round(t * 1e9), theta)
+        angles = pulse_angles(edges.size, self.pulses, self.params['pulses_per_rev'])
+        self.pulses += edges.size
+        for t, theta in zip(edges, angles):
+            self._publish(start_ns + round(t * 1e9), float(theta))
 
     # -- serial ---------------------------------------------------------------------------
     def _open_serial(self, p: dict[str, Any]) -> None:
