@@ -1,6 +1,8 @@
 """Throughput of the per-block monitoring chain for one 51.2 kHz channel.
 
-Run: ``.venv/bin/python bench/bench_signal.py``. Measured in one run:
+Run: ``.venv/bin/python bench/bench_signal.py``. Each figure is the median of repeated runs
+after a warm-up run (the first call of a compiled kernel in a process loads it from numba's
+cache). Measured in one run:
 
 - the online chain (:class:`ChannelMonitor`: anti-alias FIR, angle resampling and TSA of
   three shafts, gear signals and indicators, band RMS, rms0, envelope, harmonics) fed in
@@ -87,15 +89,21 @@ def bare(data: np.ndarray, block: int = 1024) -> float:
     return data.shape[0] / (time.process_time() - start)
 
 
+def median_rate(run, repeats: int = 5) -> float:
+    """Return the median of ``repeats`` timed runs after one warm-up (numba cache load)."""
+    run()
+    return float(np.median([run() for _ in range(repeats)]))
+
+
 def main() -> None:
     data = signal()
     for block in (1024, 4096):
-        rate = online(data, block)
+        rate = median_rate(lambda block=block: online(data, block))
         print(f'online chain, blocks of {block}: {rate / 1e6:5.2f} M samples per CPU s '
               f'({100 * 8 * FS / rate:.1f} % of a core for 8 channels)')  # fmt: skip
-    rate = naive(data) / 1e6
+    rate = median_rate(lambda: naive(data), 3) / 1e6
     print(f'naive batch recomputation (2 s window, 0.32 s hop): {rate:5.2f} M samples per CPU s')
-    rate = bare(data) / 1e6
+    rate = median_rate(lambda: bare(data)) / 1e6
     print(f'bare numpy chain (filter, resampling, FFT, Hilbert): {rate:5.2f} M samples/CPU s')
 
 

@@ -11,6 +11,7 @@ from gerotor_ros.core.signal.bands import (
     Band,
     BandRmsTracker,
     band_levels,
+    hann_power_from_rfft,
     power_spectrum,
     spl_db,
 )
@@ -67,6 +68,16 @@ def test_hann_band_power_agrees_with_scipy_periodogram():
     df = FS / x.size
     assert np.allclose(freqs, f_ref)
     assert np.allclose(power, psd * df, rtol=1e-10)
+
+
+@pytest.mark.parametrize('n', [2, 3, 16, 1001, 16384])
+def test_hann_power_from_the_plain_fft_equals_the_windowed_periodogram(n):
+    # The frequency-domain Hann (3-tap circular convolution) against scipy's time-domain window.
+    rng = np.random.default_rng(n)
+    x = rng.standard_normal(n) + 0.7
+    _, psd = sps.periodogram(x, FS, window='hann', scaling='density', detrend=False)
+    power = hann_power_from_rfft(np.fft.rfft(x), n)
+    assert np.allclose(power, psd * FS / n, rtol=1e-9, atol=1e-15)
 
 
 @pytest.mark.parametrize('window', ['hann', 'rect'])

@@ -25,6 +25,7 @@ from gerotor_ros.core.signal.spectra import (
     band_envelope_spectrum,
     envelope_spectrum,
     harmonic_amplitudes,
+    mesh_harmonic_rms,
     sideband_amplitudes,
 )
 from gerotor_ros.core.signal.tsa import (
@@ -240,6 +241,31 @@ def test_indicators_against_known_values():
     assert ind.harmonic_ratios(np.array([2.0, 1.0, 3.0])) == (0.5, 1.5)
     with pytest.raises(SignalError, match='constant'):
         ind.kurtosis(np.ones(10))
+    pair = ind.kurtosis_and_crest_factor(gauss)
+    d = gauss - gauss.mean()
+    assert pair == pytest.approx((stats.kurtosis(gauss, fisher=False),
+                                  np.max(np.abs(d)) / np.std(gauss)), rel=1e-12)  # fmt: skip
+
+
+def test_mesh_harmonic_rms_counts_each_bin_of_overlapping_windows_once():
+    freqs = np.arange(0, 2001, 5.0)
+    power = np.random.default_rng(4).random(freqs.size)
+    # Windows of +-130 Hz around multiples of 200 Hz overlap; a bin inside two counts once.
+    inside = np.zeros(freqs.size, bool)
+    for k in range(1, 11):
+        inside |= np.abs(freqs - 200.0 * k) <= 130.0
+    expected = math.sqrt(power[inside].sum())
+    assert mesh_harmonic_rms(freqs, power, 200.0, 130.0, 2000.0) == pytest.approx(expected)
+
+
+def test_tach_edge_time_is_the_mid_level_crossing_even_if_it_fell_in_the_previous_block():
+    # A slow ramp crosses the mid level (2.5 V) in one block and reaches 3.5 V in the next.
+    x = np.concatenate([np.zeros(100), np.linspace(0, 5, 101), np.full(100, 5.0)])
+    crossing = (100 + 50) / FS  # 2.5 V is reached at ramp sample 50
+    for split in (149, 151, 170, 200):  # 2.5 V before the split, 3.5 V (sample 170) after
+        det = TachDetector(FS)
+        edges = np.concatenate([det.update(x[:split]), det.update(x[split:])])
+        assert edges == pytest.approx([crossing], abs=1e-9 / FS)
 
 
 def test_harmonic_and_sideband_amplitudes_of_a_synthetic_mesh_signal():

@@ -16,7 +16,7 @@ from numpy.typing import NDArray
 
 from gerotor_ros.core.errors import SignalError
 from gerotor_ros.core.signal import indicators as ind
-from gerotor_ros.core.signal.bands import band_rms_from_power, power_spectrum
+from gerotor_ros.core.signal.bands import band_rms_from_power, hann_power_from_rfft
 from gerotor_ros.core.signal.order import (
     AngleClock,
     OrderResampler,
@@ -177,6 +177,7 @@ class ChannelMonitor:
         self.config = config
         self.angle = angle
         self.frame_length = max(16, int(round(config.frame_s * fs)))
+        self._frame_freqs = np.asarray(np.fft.rfftfreq(self.frame_length, 1 / fs), np.float64)
         self._buffer = np.empty(0)
         self._buffer_start = 0
         self.shafts = train_shafts(config.teeth)
@@ -239,15 +240,17 @@ class ChannelMonitor:
 
     def _frame_features(self, start: int, data: FloatArray, speed: float) -> FrameFeatures:
         c = self.config
-        freqs, power = power_spectrum(data, self.fs, 'hann')
+        # One FFT per frame serves the Hann band levels and the envelope.
+        spectrum = np.fft.rfft(data)
+        power = hann_power_from_rfft(spectrum, data.size)
+        freqs = self._frame_freqs  # every frame has frame_length samples
         high = min(c.band_high_hz, self.fs / 2)
         values = {
             'rms': float(band_rms_from_power(freqs, power, c.band_low_hz, high)),
             'rms1': float(band_rms_from_power(freqs, power, c.band_low_hz, c.band_split_hz)),
             'rms2': float(band_rms_from_power(freqs, power, c.band_split_hz, high)),
         }
-        values['kurtosis'] = ind.kurtosis(data)
-        values['crest_factor'] = ind.crest_factor(data)
+        values['kurtosis'], values['crest_factor'] = ind.kurtosis_and_crest_factor(data)
         if math.isfinite(speed) and speed > 0:
             f_m = c.mesh_frequency_hz(speed)
             f_p = c.pump_frequency_hz(speed)
@@ -258,7 +261,7 @@ class ChannelMonitor:
             values['mesh_h1'], values['mesh_h2'], values['mesh_h3'] = (float(a) for a in amps)
             if amps[0] > 0:
                 values['hr2'], values['hr3'] = ind.harmonic_ratios(amps)
-            ef, espec = band_envelope_spectrum(data, self.fs, c.envelope_band_hz)
+            ef, espec = band_envelope_spectrum(data, self.fs, c.envelope_band_hz, spectrum)
             # Chamber-locked bubble collapses: the f_p line of the high-band envelope (unit of
             # the channel) and its ratio to the envelope floor.
             values['envelope_pump_line'] = line_amplitude(ef, espec, f_p)
@@ -291,8 +294,9 @@ class ChannelMonitor:
             values['hr2'], values['hr3'] = ind.harmonic_ratios(sig.mesh_amplitudes)
             values['fm0'] = ind.fm0(tsa, sig.mesh_amplitudes)
             values['fm4'] = ind.fm4(sig.difference)
-            values['residual_kurtosis'] = ind.kurtosis(sig.residual)
-            values['residual_crest_factor'] = ind.crest_factor(sig.residual)
+            values['residual_kurtosis'], values['residual_crest_factor'] = (
+                ind.kurtosis_and_crest_factor(sig.residual)
+            )
             values['na4'] = na4.update(sig.residual)
         except SignalError:
             pass  # a flat record (no vibration) has no shape indicators

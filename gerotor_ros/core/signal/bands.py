@@ -9,6 +9,7 @@ bands that split the axis.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -31,13 +32,20 @@ class Band:
     high_hz: float
 
 
+@functools.lru_cache(maxsize=32)
 def window_function(name: str, n: int) -> NDArray[np.float64]:
-    """Return a periodic analysis window of ``n`` samples (``'hann'`` or ``'rect'``)."""
+    """Return a periodic analysis window of ``n`` samples (``'hann'`` or ``'rect'``).
+
+    Windows are cached (frames of a stream share their length) and returned read-only.
+    """
     if name == 'rect':
-        return np.ones(n)
-    if name == 'hann':
-        return np.asarray(0.5 - 0.5 * np.cos(2.0 * np.pi * np.arange(n) / n))
-    raise SignalError(f'unknown window {name!r}; use "hann" or "rect"')
+        w = np.ones(n)
+    elif name == 'hann':
+        w = np.asarray(0.5 - 0.5 * np.cos(2.0 * np.pi * np.arange(n) / n))
+    else:
+        raise SignalError(f'unknown window {name!r}; use "hann" or "rect"')
+    w.setflags(write=False)
+    return w
 
 
 def power_spectrum(
@@ -87,6 +95,40 @@ def power_spectrum(
     scale /= n * float(np.sum(w * w))
     power *= scale if x.ndim == 1 else scale[:, None]
     return np.asarray(np.fft.rfftfreq(n, 1.0 / fs), dtype=np.float64), power
+
+
+def hann_power_from_rfft(spectrum: NDArray[np.complex128], n: int) -> NDArray[np.float64]:
+    """Return ``power_spectrum(x, fs, 'hann')[1]`` from ``rfft(x)`` of the unwindowed x.
+
+    The periodic Hann window is 0.5 - 0.25 e^{+j} - 0.25 e^{-j} in the DFT domain, so its
+    spectrum is a 3-tap circular convolution of the plain one: a frame whose plain spectrum
+    is needed anyway (envelope) gets its Hann band levels without a second FFT.
+
+    Parameters
+    ----------
+    spectrum : ndarray, shape (n // 2 + 1,)
+        ``np.fft.rfft(x)`` of the n samples.
+    n : int
+        Number of samples (even or odd).
+    """
+    spec = np.asarray(spectrum, dtype=np.complex128)
+    m = spec.size
+    # Neighbours with the conjugate-symmetric bins beyond both ends of the one-sided axis.
+    below = np.empty_like(spec)
+    below[1:] = spec[:-1]
+    below[0] = np.conj(spec[1]) if m > 1 else spec[0]
+    above = np.empty_like(spec)
+    above[:-1] = spec[1:]
+    above[-1] = np.conj(spec[-2] if n % 2 == 0 else spec[-1]) if m > 1 else spec[0]
+    windowed = 0.5 * spec - 0.25 * (below + above)
+    power = windowed.real**2 + windowed.imag**2
+    scale = np.full(m, 2.0)
+    scale[0] = 1.0
+    if n % 2 == 0:
+        scale[-1] = 1.0
+    w = window_function('hann', n)
+    power *= scale / (n * float(np.dot(w, w)))
+    return power
 
 
 def band_rms_from_power(

@@ -8,28 +8,42 @@ import numpy as np
 from numpy.typing import NDArray
 
 from gerotor_ros.core.errors import SignalError
+from gerotor_ros.core.signal import kernels
 
 FloatArray = NDArray[np.float64]
 
 
+def _moments(x: FloatArray) -> tuple[int, float, float, float]:
+    """Return (N, sum d^2, sum d^4, max |d|) of d = x - mean(x)."""
+    x = np.ascontiguousarray(x, dtype=np.float64)
+    if x.size == 0:
+        raise SignalError('indicator of an empty record')
+    s2, s4, peak = kernels.central_moments(x)
+    return x.size, float(s2), float(s4), float(peak)
+
+
 def kurtosis(x: FloatArray) -> float:
     """Return the kurtosis N sum (x - mean)^4 / (sum (x - mean)^2)^2 (3 for Gaussian noise)."""
-    x = np.asarray(x, dtype=np.float64)
-    d = x - x.mean()
-    d2 = d * d
-    m2 = float(np.sum(d2))
-    if m2 == 0:
+    n, s2, s4, _ = _moments(x)
+    if s2 == 0:
         raise SignalError('kurtosis of a constant signal is undefined')
-    return float(x.size * np.dot(d2, d2) / m2**2)
+    return n * s4 / s2**2
 
 
 def crest_factor(x: FloatArray) -> float:
     """Return max|x - mean| / RMS(x - mean) (sqrt 2 for a sine)."""
-    d = np.asarray(x, dtype=np.float64) - np.mean(x)
-    rms = math.sqrt(float(np.mean(d * d)))
-    if rms == 0:
+    n, s2, _, peak = _moments(x)
+    if s2 == 0:
         raise SignalError('crest factor of a constant signal is undefined')
-    return float(np.max(np.abs(d)) / rms)
+    return peak / math.sqrt(s2 / n)
+
+
+def kurtosis_and_crest_factor(x: FloatArray) -> tuple[float, float]:
+    """Return :func:`kurtosis` and :func:`crest_factor` of ``x`` from one pass over it."""
+    n, s2, s4, peak = _moments(x)
+    if s2 == 0:
+        raise SignalError('kurtosis and crest factor of a constant signal are undefined')
+    return n * s4 / s2**2, peak / math.sqrt(s2 / n)
 
 
 def fm0(tsa: FloatArray, mesh_amplitudes: FloatArray) -> float:

@@ -21,6 +21,7 @@ from numpy.typing import NDArray
 from scipy import signal as sps
 
 from gerotor_ros.core.errors import SignalError
+from gerotor_ros.core.signal import kernels
 
 FloatArray = NDArray[np.float64]
 
@@ -61,51 +62,20 @@ class TachDetector:
         self._armed = False
         self._last_edge = -math.inf
         self._prev = math.nan
+        self._cross = math.nan  # stream position of the last upward mid-level crossing
 
     def update(self, x: NDArray[np.floating]) -> FloatArray:
         """Return the times (s) of rising edges completed by the samples ``x``."""
-        x = np.asarray(x, dtype=np.float64)
-        if not np.all(np.isfinite(x)):
+        samples: FloatArray = np.ascontiguousarray(x, dtype=np.float64)
+        if not np.isfinite(samples).all():
             raise SignalError('tach samples hold NaN/inf')
-        edges = []
-        prev = self._prev
-        base = self._index
-        # Hysteresis on state changes only: samples >= high_v are "high" events, <= low_v
-        # "low" events; runs of the same kind collapse to their first sample.
-        above = np.flatnonzero(x >= self.high_v)
-        below = np.flatnonzero(x <= self.low_v)
-        events = np.concatenate([above, below])
-        kinds = np.concatenate([np.ones(above.size, bool), np.zeros(below.size, bool)])
-        order = np.argsort(events, kind='stable')
-        events, kinds = events[order], kinds[order]
-        if events.size:
-            change = np.concatenate([[True], kinds[1:] != kinds[:-1]])
-            events, kinds = events[change], kinds[change]
-        armed = self._armed
-        for i, is_high in zip(events.tolist(), kinds.tolist()):
-            if not is_high:
-                armed = True
-                continue
-            if not armed:
-                continue
-            armed = False
-            # The crossing of the mid level: last sample below it before sample i.
-            j = i
-            while j > 0 and x[j - 1] >= self.level:
-                j -= 1
-            left = x[j - 1] if j > 0 else prev
-            right = x[j]
-            if math.isfinite(left) and right != left:
-                t = (base + j - 1 + (self.level - left) / (right - left)) / self.fs
-            else:
-                t = (base + j) / self.fs
-            if t - self._last_edge >= self.min_period_s:
-                edges.append(t)
-                self._last_edge = t
-        self._armed = armed
-        self._prev = float(x[-1]) if x.size else prev
-        self._index += x.size
-        return np.asarray(edges)
+        out = np.empty(samples.size // 2 + 1)
+        count, self._armed, self._prev, self._cross, self._last_edge = kernels.schmitt_edges(
+            samples, self.low_v, self.high_v, self.level, self.min_period_s, self.fs,
+            self._index, self._armed, self._prev, self._cross, self._last_edge, out,
+        )  # fmt: skip
+        self._index += samples.size
+        return out[:count]
 
 
 def detect_pulses(x: FloatArray, fs: float, low_v: float = 1.5, high_v: float = 3.5,
@@ -126,7 +96,6 @@ class AngleClock:
     def __init__(self) -> None:
         self.theta = np.empty(0)
         self.t = np.empty(0)
-        self._slope_cache: FloatArray | None = None
 
     def add(self, t: Sequence[float] | FloatArray, theta: Sequence[float] | FloatArray) -> None:
         """Append knots; angles must increase and times must increase.
@@ -150,7 +119,6 @@ class AngleClock:
             raise SignalError('shaft angle does not increase: zero speed or reverse rotation')
         self.t = np.concatenate([self.t, t])
         self.theta = np.concatenate([self.theta, theta])
-        self._slope_cache = None
 
     def drop_before(self, theta: float) -> None:
         """Forget knots that no query at or after angle ``theta`` can need."""
@@ -158,7 +126,6 @@ class AngleClock:
         if k > 0:
             self.t = self.t[k:]
             self.theta = self.theta[k:]
-            self._slope_cache = None
 
     @property
     def valid_from(self) -> float:
@@ -180,33 +147,7 @@ class AngleClock:
                 f'angle {theta.min():.6g}..{theta.max():.6g} rad outside the tracked range '
                 f'{self.valid_from:.6g}..{self.valid_until:.6g} rad'
             )
-        k = np.clip(np.searchsorted(self.theta, theta, side='right') - 1, 1, self.theta.size - 3)
-        slopes = self._slopes()
-        x0, x1 = self.theta[k], self.theta[k + 1]
-        y0, y1 = self.t[k], self.t[k + 1]
-        d0, d1 = slopes[k], slopes[k + 1]
-        hh = x1 - x0
-        s = (theta - x0) / hh
-        h00 = (1 + 2 * s) * (1 - s) ** 2
-        h10 = s * (1 - s) ** 2
-        h01 = s * s * (3 - 2 * s)
-        h11 = s * s * (s - 1)
-        return np.asarray(h00 * y0 + h10 * hh * d0 + h01 * y1 + h11 * hh * d1)
-
-    def _slopes(self) -> FloatArray:
-        """Return the PCHIP (Fritsch-Carlson) slope at every interior knot (ends: 0, unused)."""
-        if self._slope_cache is not None and self._slope_cache.size == self.theta.size:
-            return self._slope_cache
-        h = np.diff(self.theta)
-        delta = np.diff(self.t) / h
-        w1 = 2 * h[1:] + h[:-1]
-        w2 = h[1:] + 2 * h[:-1]
-        with np.errstate(divide='ignore', invalid='ignore'):
-            inner = np.where(
-                delta[:-1] * delta[1:] > 0, (w1 + w2) / (w1 / delta[:-1] + w2 / delta[1:]), 0.0
-            )
-        self._slope_cache = np.concatenate([[0.0], inner, [0.0]])
-        return self._slope_cache
+        return np.asarray(kernels.pchip_eval(self.theta, self.t, np.ascontiguousarray(theta)))
 
     def speed_at(self, theta: FloatArray) -> FloatArray:
         """Return the angular speed d(theta)/dt at angles ``theta`` (rad/s), by differences."""
@@ -255,19 +196,6 @@ class PrefilterFir:
         # Direct convolution: for a few hundred taps and ~1k-sample blocks it is 3x faster
         # than overlap-add FFT convolution.
         return np.convolve(data, self.taps, mode='valid')
-
-
-def _cubic_interp(x: FloatArray, pos: FloatArray) -> FloatArray:
-    """Catmull-Rom cubic interpolation of uniformly sampled ``x`` at fractional indices ``pos``."""
-    i = np.floor(pos).astype(np.int64)
-    f = pos - i
-    xm1, x0, x1, x2 = x[i - 1], x[i], x[i + 1], x[i + 2]
-    return np.asarray(
-        x0
-        + 0.5
-        * f
-        * (x1 - xm1 + f * (2 * xm1 - 5 * x0 + 4 * x1 - x2 + f * (3 * (x0 - x1) + x2 - xm1)))
-    )
 
 
 @dataclass(frozen=True)
@@ -356,29 +284,24 @@ class OrderResampler:
         per_rev = 2 * np.pi / self.shaft.ratio  # input-shaft angle of one tracked revolution
         if self.next_rev is None:
             self.next_rev = int(math.ceil(clock.valid_from / per_rev))
-        rows = []
-        numbers = []
         last_raw = self._received - 1 - self._delay - 2  # interpolation needs 2 samples ahead
-        while True:
-            r = self.next_rev
-            theta_end = (r + 1) * per_rev
-            if theta_end > clock.valid_until:
-                break
-            theta = (r + np.arange(self.m) / self.m) * per_rev
-            t = clock.time_at(theta)
-            pos = t * self.fs - self._f0
-            if pos[-1] + self._f0 > last_raw:
-                break
-            if pos[0] < 1:
-                raise SignalError(
-                    'revolution starts before the buffered samples (gap in the stream)'
-                )
-            rows.append(_cubic_interp(self._filtered, pos))
-            numbers.append(r)
-            self.next_rev = r + 1
+        theta_limit = clock.valid_until
+        # Rounding may make this one too many; the kernel checks each revolution exactly.
+        room = int(math.floor(theta_limit / per_rev)) - self.next_rev + 1
+        if room <= 0:
+            return np.empty(0), np.empty((0, self.m))
+        rows = np.empty((room, self.m))
+        first = self.next_rev
+        count, gap = kernels.resample_revolutions(
+            clock.theta, clock.t, self._filtered, float(self._f0), self.fs, per_rev,
+            first, self.m, theta_limit, float(last_raw), rows,
+        )  # fmt: skip
+        if gap:
+            raise SignalError('revolution starts before the buffered samples (gap in the stream)')
+        self.next_rev = first + count
         # Keep only the samples still needed (a few before the next revolution); only when a
         # revolution was consumed, the start of the next one moved.
-        if rows and clock.valid_from < math.inf:
+        if count and clock.valid_from < math.inf:
             theta_next = max(self.next_rev * per_rev, clock.valid_from)
             if theta_next <= clock.valid_until:
                 keep_from = int(clock.time_at(np.array([theta_next]))[0] * self.fs) - 4 - self._f0
@@ -387,6 +310,4 @@ class OrderResampler:
                 if keep_from > 0:
                     self._filtered = self._filtered[keep_from:]
                     self._f0 += keep_from
-        if rows:
-            return np.asarray(numbers, dtype=np.float64), np.vstack(rows)
-        return np.empty(0), np.empty((0, self.m))
+        return np.arange(first, first + count, dtype=np.float64), rows[:count]

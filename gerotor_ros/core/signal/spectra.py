@@ -9,6 +9,8 @@ from numpy.typing import NDArray
 from scipy import signal as sps
 
 from gerotor_ros.core.errors import SignalError
+from gerotor_ros.core.signal import kernels
+from gerotor_ros.core.signal.bands import window_function
 
 FloatArray = NDArray[np.float64]
 
@@ -21,7 +23,7 @@ def amplitude_spectrum(x: FloatArray, fs: float) -> tuple[FloatArray, FloatArray
     x = np.asarray(x, dtype=np.float64)
     if x.size < 4:
         raise SignalError(f'spectrum needs at least 4 samples, got {x.size}')
-    w = np.hanning(x.size + 1)[:-1]  # periodic Hann
+    w = window_function('hann', x.size)
     spec = 2 * np.abs(np.fft.rfft((x - x.mean()) * w)) / w.sum()
     return np.asarray(np.fft.rfftfreq(x.size, 1 / fs), dtype=np.float64), np.asarray(spec)
 
@@ -30,22 +32,17 @@ def harmonic_amplitudes(x: FloatArray, fs: float, f0: float, n: int) -> FloatArr
     """Return amplitudes of harmonics 1..n of ``f0`` by exact-frequency DFT projection.
 
     ``x`` is trimmed to a whole number of periods of ``f0``;
-    A_k = 2 |mean(x exp(-i 2 pi k f0 t))|. The phasors of harmonic k are powers of the
-    fundamental's (one complex exponential per sample instead of n).
+    A_k = 2 |mean(x exp(-i 2 pi k f0 t))|, summed in one compiled pass (the phasors of
+    harmonic k are powers of the fundamental's).
     """
     if not f0 > 0:
         raise SignalError(f'fundamental frequency must be positive, got {f0!r} Hz')
     samples = int(math.floor(x.size * f0 / fs) * fs / f0)
     if samples < 2:
         raise SignalError('record shorter than one period of the fundamental')
-    seg = x[:samples] - np.mean(x[:samples])
-    step = np.exp(-2j * np.pi * f0 * np.arange(samples) / fs)
-    phasor = np.ones(samples, dtype=np.complex128)
-    out = np.empty(n)
-    for k in range(n):
-        phasor *= step
-        out[k] = 2 * abs(np.dot(phasor, seg)) / samples
-    return out
+    seg = np.ascontiguousarray(x[:samples] - np.mean(x[:samples]), dtype=np.float64)
+    w = 2 * np.pi * f0 / fs
+    return np.asarray(2 * kernels.harmonic_projection(seg, math.cos(w), -math.sin(w), n) / samples)
 
 
 def sideband_amplitudes(
@@ -68,9 +65,14 @@ def mesh_harmonic_rms(
     freqs: FloatArray, power: FloatArray, f_mesh: float, half_width_hz: float, f_max: float
 ) -> float:
     """Return rms0: RMS of the bins within ``half_width_hz`` of mesh harmonics below ``f_max``."""
-    inside = np.zeros(freqs.size, dtype=bool)
-    for k in range(1, int(f_max // f_mesh) + 1):
-        inside |= np.abs(freqs - k * f_mesh) <= half_width_hz
+    centres = f_mesh * np.arange(1, int(f_max // f_mesh) + 1)
+    # Bins [lo, hi) of each harmonic's window; overlapping windows count their bins once.
+    lo = np.searchsorted(freqs, centres - half_width_hz, side='left')
+    hi = np.searchsorted(freqs, centres + half_width_hz, side='right')
+    edges = np.zeros(freqs.size + 1, dtype=np.int64)
+    np.add.at(edges, lo, 1)
+    np.add.at(edges, hi, -1)
+    inside = np.cumsum(edges[:-1]) > 0
     return float(np.sqrt(np.sum(power[inside])))
 
 
@@ -98,21 +100,26 @@ def envelope_spectrum(
 
 
 def band_envelope_spectrum(
-    x: FloatArray, fs: float, band_hz: tuple[float, float]
+    x: FloatArray,
+    fs: float,
+    band_hz: tuple[float, float],
+    spectrum: NDArray[np.complex128] | None = None,
 ) -> tuple[FloatArray, FloatArray]:
     """Return the envelope amplitude spectrum of the band ``band_hz`` of ``x``, via one FFT.
 
     The analytic signal of the band is formed in the frequency domain (bins outside the band
     zeroed, the band shifted to base band) and brought back by an inverse FFT just long enough
     for the band: band-pass, Hilbert transform and decimation in one step. Equivalent to
-    :func:`envelope_spectrum` with an ideal (brick-wall) band-pass.
+    :func:`envelope_spectrum` with an ideal (brick-wall) band-pass. ``spectrum``, if given,
+    is ``np.fft.rfft(x)`` already computed by the caller (the mean only sits in bin 0, which
+    no band includes).
     """
     x = np.asarray(x, dtype=np.float64)
     n = x.size
     low, high = band_hz
     if not 0 < low < high <= fs / 2:
         raise SignalError(f'envelope band {band_hz} Hz must lie inside (0, {fs / 2:g}] Hz')
-    spec = np.fft.rfft(x - x.mean())
+    spec = np.fft.rfft(x - x.mean()) if spectrum is None else spectrum
     df = fs / n
     k0, k1 = int(math.ceil(low / df)), int(math.floor(high / df))
     width = k1 - k0 + 1
