@@ -29,11 +29,16 @@ def write_bag(
     samples,
     *,
     info: bool = True,
+    info_after_blocks: int = 0,
     drop_blocks=(),
     extra_type: bool = False,
     storage=StoragePlugin.MCAP,
 ) -> None:
-    """Write daq/info + daq/frames (and optionally a custom-typed topic) with rosbags only."""
+    """Write daq/info + daq/frames (and optionally a custom-typed topic) with rosbags only.
+
+    ``info_after_blocks`` logs daq/info after that many frames (as a recorder that met the
+    latched sample late would), instead of before the first.
+    """
     store = get_typestore(Stores.ROS2_KILTED)
     if extra_type:
         store.register(get_types_from_msg('float64 level\n', 'pump_lab/msg/Level'))
@@ -47,13 +52,23 @@ def write_bag(
         frames = writer.add_connection(
             '/gerotor/daq/frames', PointCloud2.__msgtype__, typestore=store
         )
-        if info:
-            conn = writer.add_connection('/gerotor/daq/info', String.__msgtype__, typestore=store)
-            channels = [{'name': n, 'unit': 'V' if n == 'tach' else 'm/s^2'} for n in names]
-            text = json.dumps(
-                {'sample_rate_hz': FS, 'block_size': BLOCK, 'source': 'file', 'channels': channels}
-            )
-            writer.write(conn, t0 - 1, store.serialize_cdr(String(data=text), String.__msgtype__))
+        channels = [{'name': n, 'unit': 'V' if n == 'tach' else 'm/s^2'} for n in names]
+        text = json.dumps(
+            {'sample_rate_hz': FS, 'block_size': BLOCK, 'source': 'file', 'channels': channels}
+        )
+        info_conn = (
+            writer.add_connection('/gerotor/daq/info', String.__msgtype__, typestore=store)
+            if info
+            else None
+        )
+
+        def write_info(log_ns: int) -> None:
+            if info_conn is not None:
+                data = store.serialize_cdr(String(data=text), String.__msgtype__)
+                writer.write(info_conn, log_ns, data)
+
+        if not info_after_blocks:
+            write_info(t0 - 1)
         if extra_type:
             Level = store.types['pump_lab/msg/Level']
             level_conn = writer.add_connection('/lab/level', 'pump_lab/msg/Level', typestore=store)
@@ -67,6 +82,8 @@ def write_bag(
             if k in drop_blocks:
                 continue
             stamp = t0 + round(k * BLOCK * 1e9 / FS)
+            if info_after_blocks and k == info_after_blocks:
+                write_info(stamp - 1)
             block = np.ascontiguousarray(samples[k * BLOCK : (k + 1) * BLOCK])
             header = Header(stamp=Time(sec=stamp // 10**9, nanosec=stamp % 10**9), frame_id='lab')
             msg = PointCloud2(

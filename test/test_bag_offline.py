@@ -6,6 +6,7 @@ import json
 import os
 import subprocess
 
+import numpy as np
 import pytest
 from bagtools import synthetic_stream, write_bag
 from conftest import BIN
@@ -60,6 +61,20 @@ def test_a_bag_without_daq_info_is_refused_with_a_clear_message(tmp_path):
     assert 'has no /gerotor/daq/info' in done.stderr and 'Traceback' not in done.stderr
     info = bag_info(tmp_path / 'bag')
     assert any('no /gerotor/daq/info' in p for p in info['problems'])
+
+
+def test_frames_logged_before_daq_info_are_held_and_analysed_like_the_live_nodes(tmp_path):
+    names, samples = synthetic_stream(3.0, 1200.0)
+    write_bag(tmp_path / 'late', names, samples)
+    write_bag(tmp_path / 'early', names, samples, info_after_blocks=20)
+    late, _ = replay_bag(tmp_path / 'late')
+    early, contents = replay_bag(tmp_path / 'early')
+    assert contents.problems == []
+    assert early.blocks == late.blocks == samples.shape[0] // 1024
+    assert early.frames == late.frames
+    a, b = early.channels['accel_x'], late.channels['accel_x']
+    assert a.frame_values == b.frame_values and np.array_equal(a.power, b.power)
+    assert np.array_equal(a.tsa['input'].tsa, b.tsa['input'].tsa)
 
 
 def test_a_gap_is_found_and_the_replay_restarts_after_it(tmp_path):

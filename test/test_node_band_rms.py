@@ -155,3 +155,28 @@ def test_bad_parameter_fails_at_start_with_a_clear_message(launch, override, exp
     assert node.wait() == 2
     assert expected in node.stderr
     assert 'Traceback' not in node.stderr
+
+
+def test_frames_that_arrive_before_daq_info_are_held_and_analysed_once_it_arrives(
+    launch, ros_client
+):
+    from std_msgs.msg import String
+
+    from gerotor_ros.ros.frames import frames_message
+
+    launch('band_rms', '-p', 'frame_duration_s:=0.02', '-p', 'update_period_s:=0.02')
+    values: list = []
+    _collect(ros_client, '/gerotor/band_rms/accel_x', values)
+    info_pub, frames_pub = _publishers(ros_client)
+    assert ros_client.spin_until(lambda: frames_pub.get_subscription_count() > 0)
+    samples = _signal(BLOCK * 5)
+    names = ['accel_x', 'mic', 'tach']
+    for k in range(5):
+        block = samples[k * BLOCK : (k + 1) * BLOCK]
+        frames_pub.publish(frames_message(block, names, round(k * BLOCK * 1e9 / FS), 'pump'))
+    ros_client.spin_for(0.5)
+    assert values == []  # nothing can be analysed without the stream description
+    info_pub.publish(String(data=_info_json([('accel_x', 'm/s^2'), ('mic', 'Pa'), ('tach', 'V')])))
+    # One 1024-sample frame per block: all five blocks held and analysed, the first one too.
+    assert ros_client.spin_until(lambda: len(values) >= 5)
+    assert values[0].header.stamp.sec == 0 and values[0].header.stamp.nanosec == 0

@@ -38,6 +38,7 @@ from gerotor_ros.specs import (
     monitor_config,
     rule_config,
 )
+from gerotor_ros.topics import BLOCKS_HELD_BEFORE_INFO
 from gerotor_ros.topics import ENCODER_TOPIC as ENCODER
 from gerotor_ros.topics import FRAMES_TOPIC as FRAMES
 from gerotor_ros.topics import INFO_TOPIC as INFO
@@ -311,7 +312,26 @@ def replay_bag(
     store = typestore()
     contents = BagContents()
     feeder: SpectrumFeeder | None = None
+    # Frames logged before daq/info are held (as the live nodes do) up to the same limit.
+    held: list[Any] = []
     early = 0
+
+    def add_frame(msg: Any, feeder: SpectrumFeeder) -> None:
+        pipe = feeder.pipe
+        try:
+            names, block, stamp = frames_of(deserialize(msg, store))
+        except (BagError, ValueError) as exc:
+            contents.problems.append(f'frame at {msg.timestamp_ns} ns skipped: {exc}')
+            return
+        if names != pipe.info.channel_names:
+            contents.problems.append(
+                f'frame at {stamp} ns has channels {names}, not {pipe.info.channel_names}: skipped'
+            )
+            return
+        feeder.add(stamp, block)
+        if progress is not None and pipe.blocks % 500 == 0:
+            progress(pipe.next_index / pipe.fs, contents.duration_s)
+
     for msg in read_messages(bag, contents=contents):
         if msg.topic == INFO and feeder is None:
             try:
@@ -319,25 +339,16 @@ def replay_bag(
             except SignalError as exc:
                 raise BagError(f'{bag}: daq/info is not usable: {exc}') from None
             feeder = SpectrumFeeder(Pipeline(info))
+            for early_msg in held:
+                add_frame(early_msg, feeder)
+            held.clear()
         elif msg.topic == FRAMES:
-            if feeder is None:
+            if feeder is not None:
+                add_frame(msg, feeder)
+            elif len(held) < BLOCKS_HELD_BEFORE_INFO:
+                held.append(msg)
+            else:
                 early += 1
-                continue
-            pipe = feeder.pipe
-            try:
-                names, block, stamp = frames_of(deserialize(msg, store))
-            except (BagError, ValueError) as exc:
-                contents.problems.append(f'frame at {msg.timestamp_ns} ns skipped: {exc}')
-                continue
-            if names != pipe.info.channel_names:
-                contents.problems.append(
-                    f'frame at {stamp} ns has channels {names}, '
-                    f'not {pipe.info.channel_names}: skipped'
-                )
-                continue
-            feeder.add(stamp, block)
-            if progress is not None and pipe.blocks % 500 == 0:
-                progress(pipe.next_index / pipe.fs, contents.duration_s)
         elif msg.topic == ENCODER and feeder is not None:
             js = deserialize(msg, store)
             if 'input_shaft' in js.name:
@@ -353,7 +364,10 @@ def replay_bag(
             'cannot be interpreted'
         )
     if early:
-        contents.problems.append(f'{early} frame(s) before daq/info were skipped')
+        contents.problems.append(
+            f'{early} frame(s) beyond the first {BLOCKS_HELD_BEFORE_INFO} logged before '
+            'daq/info were skipped'
+        )
     if feeder.pipe.blocks == 0:
         raise BagError(f'{bag} has no {FRAMES} messages')
     return feeder.pipe.result(), contents

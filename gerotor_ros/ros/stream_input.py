@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections import deque
 from collections.abc import Callable
 
 import numpy as np
@@ -14,6 +15,7 @@ from gerotor_ros.core.stream import StreamInfo
 from gerotor_ros.ros import qos
 from gerotor_ros.ros.frames import frames_array, stamp_to_ns
 from gerotor_ros.ros.node import GerotorNode
+from gerotor_ros.topics import BLOCKS_HELD_BEFORE_INFO
 
 BlockCallback = Callable[[int, NDArray[np.float32]], None]
 """Called with (stream index of the block's first sample, block of shape (n, channels))."""
@@ -25,7 +27,13 @@ class StreamInput:
     The stream index of a block comes from its header stamp (``round((t - t0) * fs)``), so a
     lost or late block shows up as a gap, reported through ``on_gap(missing_samples)``. Blocks
     with NaN/inf, a wrong layout or channel set are reported on the node and dropped.
+
+    Blocks that arrive before the first ``daq/info`` (the latched sample can be delivered a
+    little after the first frames of a running source) are held, up to ``PENDING_LIMIT``, and
+    processed as soon as it arrives; only blocks beyond that limit are dropped and reported.
     """
+
+    PENDING_LIMIT = BLOCKS_HELD_BEFORE_INFO
 
     def __init__(
         self,
@@ -44,6 +52,7 @@ class StreamInput:
         self.blocks = 0
         self.gaps = 0
         self.last_stamp_ns: int | None = None
+        self._pending: deque[PointCloud2] = deque()
         node.create_subscription(String, 'daq/info', self._info_cb, qos.LATCHED)
         node.create_subscription(PointCloud2, 'daq/frames', self._frames_cb, qos.STREAM)
 
@@ -57,13 +66,20 @@ class StreamInput:
         self._t0_ns = None
         self._next_index = 0
         self._on_info(info)
+        while self._pending:
+            self._frames_cb(self._pending.popleft())
 
     def _frames_cb(self, msg: PointCloud2) -> None:
         info = self.info
         if info is None:
-            self._node.report_error(
-                'daq/frames received before daq/info; block dropped', 'block before daq/info'
-            )
+            if len(self._pending) < self.PENDING_LIMIT:
+                self._pending.append(msg)
+            else:
+                self._node.report_error(
+                    f'daq/frames without daq/info: {self.PENDING_LIMIT} blocks held, '
+                    'block dropped',
+                    'block before daq/info',
+                )
             return
         try:
             names, block = frames_array(msg)
