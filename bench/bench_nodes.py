@@ -42,14 +42,21 @@ def proc_stats(pid: int) -> tuple[float, float]:
     return cpu, rss
 
 
+PROFILE: set[str] = set()
+"""Nodes to run under cProfile (``--profile NODE``), stats written to ``/tmp/<node>-<n>ch.prof``."""
+
+
 def start(name: str, args: list[str], env: dict[str, str], cwd: str) -> subprocess.Popen[bytes]:
     argv = [str(BIN / name), '--ros-args', '--params-file', str(CONFIG / f'{name}.yaml'), *args]
+    if name in PROFILE:
+        out = f'/tmp/{name}-{env["ROS_DOMAIN_ID"]}.prof'
+        argv = [sys.executable, '-m', 'cProfile', '-o', out, *argv]
     return subprocess.Popen(
         argv, env=env, cwd=cwd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
     )
 
 
-def run(channels: int, seconds: float) -> None:
+def run(channels: int, seconds: float, block: int = 1024) -> None:
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from sensor_msgs.msg import JointState, PointCloud2
@@ -89,7 +96,9 @@ def run(channels: int, seconds: float) -> None:
     time.sleep(3.0)  # node start-up
     replay = None
     if channels == 4:
-        procs['sim_rig'] = start('sim_rig', ['-p', f'duration_s:={seconds + 5}'], env, tmp)
+        procs['sim_rig'] = start(
+            'sim_rig', ['-p', f'duration_s:={seconds + 5}', '-p', f'block_size:={block}'], env, tmp
+        )
     else:
         from gerotor_ros.core.model import SpeedProfile
         from gerotor_ros.core.model_params import ModelParams
@@ -97,12 +106,12 @@ def run(channels: int, seconds: float) -> None:
         from gerotor_ros.core.sensors import SensorParams
 
         rig = SimulatedRig(ModelParams.from_mapping(), SensorParams(), SpeedProfile(700.0),
-                           ['accel_x', 'accel_y', 'mic', 'tach'], 1024, 0)  # fmt: skip
-        blocks = [rig.next_block().samples for _ in range(200)]
+                           ['accel_x', 'accel_y', 'mic', 'tach'], block, 0)  # fmt: skip
+        blocks = [rig.next_block().samples for _ in range(200 * 1024 // block)]
         names = vib + ['tach']
         info = StreamInfo(
             51200.0,
-            1024,
+            block,
             tuple(ChannelInfo(n, 'm/s^2') for n in vib) + (ChannelInfo('tach', 'V'),),
             'file',
         )
@@ -115,7 +124,7 @@ def run(channels: int, seconds: float) -> None:
             if replay['t0'] is None:
                 replay['t0'] = time.monotonic()
                 replay['ns0'] = node.get_clock().now().nanoseconds
-            due = int((time.monotonic() - replay['t0']) * 50) + 1
+            due = int((time.monotonic() - replay['t0']) * 51200 / block) + 1
             while replay['k'] < due:
                 k = replay['k']
                 b = blocks[k % len(blocks)]
@@ -125,7 +134,7 @@ def run(channels: int, seconds: float) -> None:
                 # Blocks repeat after 4 s; stamps keep counting so the stream stays contiguous.
                 frames_pub.publish(
                     frames_message(
-                        data, names, replay['ns0'] + round(k * 1024 * 1e9 / 51200), 'bench'
+                        data, names, replay['ns0'] + round(k * block * 1e9 / 51200), 'bench'
                     )
                 )
                 replay['k'] += 1
@@ -140,7 +149,7 @@ def run(channels: int, seconds: float) -> None:
             marks['a'] = (time.monotonic(), {n: proc_stats(p.pid) for n, p in procs.items()})
     marks['b'] = (time.monotonic(), {n: proc_stats(p.pid) for n, p in procs.items()})
     (ta, a), (tb, b) = marks['a'], marks['b']
-    print(f'\n{channels} channels x 51.2 kHz, {tb - ta:.0f} s measured:')
+    print(f'\n{channels} channels x 51.2 kHz, blocks of {block}, {tb - ta:.0f} s measured:')
     total = 0.0
     for name in procs:
         share = (b[name][0] - a[name][0]) / (tb - ta)
@@ -153,7 +162,8 @@ def run(channels: int, seconds: float) -> None:
     lat = np.asarray(latencies[5:])
     if lat.size:
         print(f'  latency frame end -> features: median {1e3 * np.median(lat):.0f} ms, '
-              f'95 % {1e3 * np.percentile(lat, 95):.0f} ms (block 20 ms, one rev at 700 rpm 86 ms)')  # fmt: skip
+              f'95 % {1e3 * np.percentile(lat, 95):.0f} ms (block {1e3 * block / 51200:.0f} ms, '
+              'one rev at 700 rpm 86 ms)')  # fmt: skip
     for p in procs.values():
         p.terminate()
         p.wait()
@@ -165,9 +175,16 @@ def run(channels: int, seconds: float) -> None:
 def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument('--seconds', type=float, default=30.0)
+    parser.add_argument('--channels', type=int, nargs='*', default=[4, 8], choices=[4, 8])
+    parser.add_argument('--blocks', type=int, nargs='*', default=[1024, 2048],
+                        help='DAQ block sizes (samples per daq/frames message)')  # fmt: skip
+    parser.add_argument('--profile', action='append', default=[], metavar='NODE',
+                        help='run NODE under cProfile (figures then include its overhead)')  # fmt: skip
     args = parser.parse_args()
-    for channels in (4, 8):
-        run(channels, args.seconds)
+    PROFILE.update(args.profile)
+    for block in args.blocks:
+        for channels in args.channels:
+            run(channels, args.seconds, block)
 
 
 if __name__ == '__main__':

@@ -5,7 +5,7 @@ from __future__ import annotations
 from typing import Any
 
 from gerotor_ros.core.detect import RuleConfig
-from gerotor_ros.core.monitor import MonitorConfig
+from gerotor_ros.core.monitor_config import MonitorConfig
 from gerotor_ros.core.params import ParamSet, ParamSpec
 from gerotor_ros.core.stream import StreamInfo
 

@@ -244,9 +244,12 @@ class SensorCheck:
 
     def update(self, block: NDArray[np.floating]) -> Level:
         """Return ERROR once ``blocks_to_fault`` bad blocks in a row were seen, else OK."""
-        x = np.asarray(block, dtype=np.float64)
-        peak_to_peak = float(np.ptp(x)) if x.size else 0.0
-        clipped = float(np.mean(np.abs(x) >= self.clip_level)) if x.size else 0.0
+        x = np.asarray(block, dtype=np.float64).reshape(-1, 1)
+        ptp, clipped = block_sensor_stats(x, self.clip_level)
+        return self.update_stats(float(ptp[0]), float(clipped[0]))
+
+    def update_stats(self, peak_to_peak: float, clipped: float) -> Level:
+        """As :meth:`update`, from a block's peak-to-peak and clipped fraction."""
         if peak_to_peak < self.flat_threshold:
             self.bad_blocks += 1
             self.reason = f'flat line (peak-to-peak {peak_to_peak:.3g})'
@@ -257,3 +260,18 @@ class SensorCheck:
             self.bad_blocks = 0
             self.reason = ''
         return Level.ERROR if self.bad_blocks >= self.blocks_to_fault else Level.OK
+
+
+def block_sensor_stats(
+    block: NDArray[np.floating], clip_level: float
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Return per column of ``block`` (n, channels) the peak-to-peak and clipped fraction.
+
+    An empty block reads as flat (peak-to-peak 0) and unclipped.
+    """
+    x = np.asarray(block)
+    if x.shape[0] == 0:
+        return np.zeros(x.shape[1]), np.zeros(x.shape[1])
+    ptp = np.asarray(x.max(axis=0) - x.min(axis=0), dtype=np.float64)
+    clipped = np.count_nonzero(np.abs(x) >= clip_level, axis=0) / x.shape[0]
+    return ptp, np.asarray(clipped, dtype=np.float64)

@@ -42,8 +42,9 @@ class BandRmsNode(GerotorNode):
     def __init__(self) -> None:
         super().__init__('band_rms')
         self.bands = self._bands(self.params)
-        self.trackers: dict[str, BandRmsTracker] = {}
-        self.columns: dict[str, int] = {}
+        # Channels analysed together: one tracker for the A-weighted ones, one for the rest
+        # (one FFT call per frame for all columns instead of one per channel).
+        self.groups: list[tuple[BandRmsTracker, list[str], list[int]]] = []
         self.publishers_: dict[str, Any] = {}
         self.units: dict[str, str] = {}
         self.frames_published = 0
@@ -61,46 +62,56 @@ class BandRmsNode(GerotorNode):
         fs = info.sample_rate_hz
         frame = max(2, round(self.params['frame_duration_s'] * fs))
         hop = min(frame, max(1, round(self.params['update_period_s'] * fs)))
-        self.trackers.clear()
-        for column, channel in enumerate(info.channels):
-            if channel.name in self.params['exclude_channels']:
+        self.groups = []
+        analysed = []
+        for weighted in (False, True):
+            members = [
+                (column, channel)
+                for column, channel in enumerate(info.channels)
+                if channel.name not in self.params['exclude_channels']
+                and (channel.name in self.params['a_weighted_channels']) == weighted
+            ]
+            if not members:
                 continue
-            weighted = channel.name in self.params['a_weighted_channels']
-            self.trackers[channel.name] = BandRmsTracker(
-                fs, 1, frame, hop, self.bands, window=self.params['window'], a_weighted=weighted
-            )
-            self.columns[channel.name] = column
-            self.units[channel.name] = channel.unit
-            if channel.name not in self.publishers_:
-                self.publishers_[channel.name] = self.create_publisher(
-                    JointState, f'band_rms/{channel.name}', qos.STREAM
-                )
+            tracker = BandRmsTracker(
+                fs, len(members), frame, hop, self.bands,
+                window=self.params['window'], a_weighted=weighted,
+            )  # fmt: skip
+            self.groups.append((tracker, [c.name for _, c in members], [i for i, _ in members]))
+            for _, channel in members:
+                analysed.append(channel.name)
+                self.units[channel.name] = channel.unit
+                if channel.name not in self.publishers_:
+                    self.publishers_[channel.name] = self.create_publisher(
+                        JointState, f'band_rms/{channel.name}', qos.STREAM
+                    )
+        analysed.sort(key=info.channel_names.index)
         self.get_logger().info(
-            f'analysing {list(self.trackers)} at {fs:g} Hz, frame {frame} / hop {hop} samples'
+            f'analysing {analysed} at {fs:g} Hz, frame {frame} / hop {hop} samples'
         )
 
     def _on_gap(self, missing: int) -> None:
         self.report_error(f'gap of {missing} samples in daq/frames; framing restarts', 'gap')
-        for tracker in self.trackers.values():
+        for tracker, _, _ in self.groups:
             tracker.skip(missing)
 
     def _on_block(self, index: int, block: NDArray[np.float32]) -> None:
-        for name, tracker in self.trackers.items():
+        for tracker, names, columns in self.groups:
             try:
-                results = tracker.update(block[:, self.columns[name] : self.columns[name] + 1])
+                results = tracker.update(block[:, columns])
             except SignalError as exc:
-                self.report_error(f'{name}: {exc}')
+                self.report_error(f'{", ".join(names)}: {exc}')
                 continue
             for levels in results:
-                self._publish(name, levels)
+                for k, name in enumerate(names):
+                    self._publish(name, levels, k, tracker.a_weighted)
 
-    def _publish(self, channel: str, levels: BandLevels) -> None:
-        tracker = self.trackers[channel]
+    def _publish(self, channel: str, levels: BandLevels, column: int, weighted: bool) -> None:
         msg = JointState()
         msg.header.stamp = ns_to_stamp(self.input.index_to_ns(levels.start_index))
         msg.header.frame_id = channel
-        msg.name = value_names(self.bands, self.units[channel], tracker.a_weighted)
-        msg.position = [float(v[0]) for v in levels.values.values()]
+        msg.name = value_names(self.bands, self.units[channel], weighted)
+        msg.position = [float(v[column]) for v in levels.values.values()]
         self.publishers_[channel].publish(msg)
         self.frames_published += 1
 

@@ -18,7 +18,13 @@ from rclpy.time import Time
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
-from gerotor_ros.core.detect import AlarmRule, Level, SensorCheck, Transition
+from gerotor_ros.core.detect import (
+    AlarmRule,
+    Level,
+    SensorCheck,
+    Transition,
+    block_sensor_stats,
+)
 from gerotor_ros.core.stream import StreamInfo
 from gerotor_ros.ros import qos
 from gerotor_ros.ros.frames import stamp_to_ns
@@ -66,8 +72,11 @@ class DetectorNode(GerotorNode):
 
     def _on_block(self, index: int, block: NDArray[np.float32]) -> None:
         self.last_frames = self.get_clock().now()
+        # All channels in two array operations (the clip level is one parameter for all).
+        ptp, clipped = block_sensor_stats(block, self.params['clip_level'])
         for name, check in self.sensors.items():
-            level = check.update(block[:, self.columns[name]])
+            column = self.columns[name]
+            level = check.update_stats(float(ptp[column]), float(clipped[column]))
             if level != self.sensor_level[name]:
                 self.sensor_level[name] = level
                 self._announce([self._sensor_status(name)])

@@ -16,6 +16,11 @@ from gerotor_ros.core.params import ParamSet
 from gerotor_ros.ros import qos
 from gerotor_ros.ros.params import declare_params
 
+try:
+    from rclpy.event_handler import PublisherEventCallbacks
+except ImportError:  # Humble: the same class lived in rclpy.qos_event
+    from rclpy.qos_event import PublisherEventCallbacks
+
 LEVELS = {
     'OK': DiagnosticStatus.OK,
     'WARN': DiagnosticStatus.WARN,
@@ -56,6 +61,14 @@ class GerotorNode(Node):
         self.last_error = ''
         self._diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', qos.EVENTS)
         self._heartbeat = self.create_timer(1.0, self._publish_heartbeat)
+
+    def create_publisher(self, *args: Any, **kwargs: Any) -> Any:  # noqa: D102 (rclpy's)
+        # rclpy gives every publisher two QoS-event handlers by default, and the executor
+        # rebuilds its wait set from every handler on each wake-up: with the ~70 feature
+        # publishers of a tsa node that was a third of its CPU. An incompatible QoS is still
+        # reported, by the subscribing side's own handler (ours keep theirs).
+        kwargs.setdefault('event_callbacks', PublisherEventCallbacks(use_default_callbacks=False))
+        return super().create_publisher(*args, **kwargs)
 
     def on_params_changed(self, changed: dict[str, Any]) -> None:
         """Apply changed run-time parameters; the default stores them."""
