@@ -4,7 +4,7 @@ Run: ``.venv/bin/python bench/bench_bag.py``.
 
 - recorder: sim_rig (4 channels x 51.2 kHz + encoder at 500 Hz + truth) and the recorder as
   separate processes for 20 s; recorder CPU from /proc;
-- replay: bags of 60 s and 240 s (4 channels, written with rosbags from simulated blocks)
+- replay: bags of 60 s, 240 s and one hour (4 channels, written with rosbags from simulated blocks)
   replayed by ``gerotor replay --model-seconds 0`` in a child process; wall time and the
   child's peak RSS. Memory that does not grow with length means the bag is streamed.
 """
@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import gerotor_ros  # noqa: F401  (first: one BLAS thread per process, set before numpy loads)
 
+import argparse
 import json
 import os
 import resource
@@ -64,7 +65,7 @@ def write_bag(path: Path, seconds: float, blocks: list[np.ndarray], info_json: s
             writer.write(frames, stamp, store.serialize_cdr(msg, 'sensor_msgs/msg/PointCloud2'))
 
 
-def replay_bench() -> None:
+def replay_bench(lengths: tuple[float, ...] = (60.0, 240.0)) -> None:
     rig = SimulatedRig(
         ModelParams.from_mapping(), SensorParams(), SpeedProfile(1000.0), NAMES, BLOCK, 0
     )
@@ -73,7 +74,7 @@ def replay_bench() -> None:
     blocks = [np.ascontiguousarray(rig.next_block().samples, dtype='<f4') for _ in range(200)]
     info = rig.stream_info().to_json()
     tmp = Path(tempfile.mkdtemp())
-    for seconds in (60.0, 240.0):
+    for seconds in lengths:
         bag = tmp / f'bag_{int(seconds)}'
         write_bag(bag, seconds, blocks, info)
         size = sum(f.stat().st_size for f in bag.iterdir()) / 2**20
@@ -121,8 +122,14 @@ def recorder_bench(seconds: float = 20.0) -> None:
 
 
 def main() -> None:
-    recorder_bench()
-    replay_bench()
+    parser = argparse.ArgumentParser()
+    parser.add_argument('--replay-seconds', type=float, nargs='*', default=[60.0, 240.0, 3600.0],
+                        help='lengths of the replayed bags (3600 s writes a 2.8 GiB bag)')  # fmt: skip
+    parser.add_argument('--no-recorder', action='store_true', help='skip the recorder bench')
+    args = parser.parse_args()
+    if not args.no_recorder:
+        recorder_bench()
+    replay_bench(tuple(args.replay_seconds))
 
 
 if __name__ == '__main__':

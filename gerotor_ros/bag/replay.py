@@ -177,8 +177,12 @@ class Pipeline:
         except SignalError:
             pass
 
-    def add_block(self, stamp_ns: int, block: NDArray[np.floating]) -> None:
-        """Process one block as the nodes would (gaps restart the tracking)."""
+    def add_block(self, stamp_ns: int, block: NDArray[np.floating], blocks: int = 1) -> None:
+        """Process one block as the nodes would (gaps restart the tracking).
+
+        ``block`` may join ``blocks`` contiguous DAQ blocks: every stage gives the same
+        results for any block size, and longer blocks cost less per sample.
+        """
         if self.t0_ns is None:
             self.t0_ns = stamp_ns
         index = round((stamp_ns - self.t0_ns) * self.fs * 1e-9)
@@ -193,7 +197,7 @@ class Pipeline:
             )
             self._restart(index)
         self.next_index = index + block.shape[0]
-        self.blocks += 1
+        self.blocks += blocks
         if not np.all(np.isfinite(block)):
             self.gaps.append({'start_s': index / self.fs, 'missing_s': block.shape[0] / self.fs})
             self.next_index = index  # the block is dropped: the next one opens a gap
@@ -269,19 +273,55 @@ SPECTRUM_SAMPLES = 16384
 """Samples per spectrum averaged into the report's spectra (0.32 s at 51.2 kHz)."""
 
 
+BATCH_SAMPLES = 8192
+"""Contiguous samples joined into one :meth:`Pipeline.add_block` call by the replay."""
+
+
 class SpectrumFeeder:
-    """Feed blocks to a :class:`Pipeline` and average spectra of 16384-sample chunks."""
+    """Feed blocks to a :class:`Pipeline` and average spectra of 16384-sample chunks.
+
+    Contiguous finite blocks are joined into batches of about ``BATCH_SAMPLES`` first: the
+    pipeline's results do not depend on the block size (tested), its cost per sample does.
+    A gap, an out-of-order block or a block with NaN/inf ends the batch and is handled by
+    the pipeline on its own, as the live nodes handle it. Call :meth:`flush` at the end.
+    """
 
     def __init__(self, pipe: Pipeline) -> None:
         self.pipe = pipe
         self._buffer: dict[str, list[NDArray[np.floating]]] = {n: [] for n in pipe.channels}
         self._buffered = 0
+        self._batch: list[NDArray[np.floating]] = []
+        self._batch_stamp = 0  # stamp (ns) of the batch's first sample
+        self._batch_start = self._batch_end = 0  # stream indices of the batch
 
     def add(self, stamp_ns: int, block: NDArray[np.floating]) -> None:
         pipe = self.pipe
-        pipe.add_block(stamp_ns, block)
-        if not np.all(np.isfinite(block)):
+        if pipe.t0_ns is None:
+            pipe.t0_ns = stamp_ns  # as add_block would: encoder readings need it at once
+        index = round((stamp_ns - pipe.t0_ns) * pipe.fs * 1e-9)
+        finite = bool(np.isfinite(block).all())
+        if self._batch and (index != self._batch_end or not finite):
+            self.flush()
+        if not finite:
+            pipe.add_block(stamp_ns, block)
             return
+        if not self._batch:
+            self._batch_stamp = stamp_ns
+            self._batch_start = self._batch_end = index
+        self._batch.append(block)
+        self._batch_end += block.shape[0]
+        if self._batch_end - self._batch_start >= BATCH_SAMPLES:
+            self.flush()
+
+    def flush(self) -> None:
+        """Process the batch collected so far."""
+        if not self._batch:
+            return
+        pipe = self.pipe
+        block = self._batch[0] if len(self._batch) == 1 else np.concatenate(self._batch)
+        count = len(self._batch)
+        self._batch = []
+        pipe.add_block(self._batch_stamp, block, count)
         for name in pipe.channels:
             self._buffer[name].append(block[:, pipe.columns[name]])
         self._buffered += block.shape[0]
@@ -296,6 +336,7 @@ def run_stream(info: StreamInfo, blocks: Any) -> PipelineResult:
     feeder = SpectrumFeeder(Pipeline(info))
     for stamp_ns, block in blocks:
         feeder.add(stamp_ns, block)
+    feeder.flush()
     return feeder.pipe.result()
 
 
@@ -358,6 +399,8 @@ def replay_bag(
                 )
         elif msg.msgtype not in store.types and not any(msg.topic in p for p in contents.problems):
             contents.problems.append(f'topic {msg.topic}: unknown type {msg.msgtype}, ignored')
+    if feeder is not None:
+        feeder.flush()
     if feeder is None:
         raise BagError(
             f'{bag} has no {INFO}: its {contents.counts.get(FRAMES, 0)} frames '

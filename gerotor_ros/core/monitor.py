@@ -20,6 +20,7 @@ from gerotor_ros.core.signal import indicators as ind
 from gerotor_ros.core.signal.bands import band_rms_from_power, hann_power_from_rfft
 from gerotor_ros.core.signal.order import (
     AngleClock,
+    FilteredSamples,
     OrderResampler,
     PrefilterFir,
     TachDetector,
@@ -138,10 +139,9 @@ class ChannelMonitor:
                 fs, anti_alias_cutoff_hz(fs, slowest, config.samples_per_rev, config.min_speed_rpm)
             )
         )
+        self._filtered = FilteredSamples(self._prefilter.delay)
         self._resamplers = [
-            OrderResampler(
-                fs, s, config.samples_per_rev, config.min_speed_rpm, self._prefilter.delay
-            )
+            OrderResampler(fs, s, config.samples_per_rev, config.min_speed_rpm, self._filtered)
             for s in self.shafts
         ]
         self._averagers = [
@@ -149,6 +149,7 @@ class ChannelMonitor:
             for _ in self.shafts
         ]
         self._na4 = [ind.Na4() for _ in self.shafts]
+        self._teeth = dict(zip(('input', 'idle', 'output'), config.teeth))
         self._pending_frames: list[tuple[int, FloatArray]] = []
         self.index = 0
 
@@ -159,9 +160,7 @@ class ChannelMonitor:
             raise SignalError(
                 f'{int(np.count_nonzero(~np.isfinite(samples)))} samples are NaN or inf'
             )
-        filtered = self._prefilter(samples)
-        for resampler in self._resamplers:
-            resampler.add_samples(filtered)
+        self._filtered.append(self._prefilter(samples), samples.size)
         self._buffer = np.concatenate([self._buffer, samples])
         frame = self.frame_length
         while self._buffer.size >= frame:
@@ -265,7 +264,7 @@ class ChannelMonitor:
                 lowest = min(lowest, resampler.next_rev * 2 * np.pi / shaft.ratio)
             if not revs.shape[0]:
                 continue
-            teeth = dict(zip(('input', 'idle', 'output'), self.config.teeth))[shaft.name]
+            teeth = self._teeth[shaft.name]
             per_rev = 2 * np.pi / shaft.ratio
             for number, rev in zip(numbers, revs):
                 # One revolution at a time, so each record knows the revolution that ended it.
@@ -275,6 +274,9 @@ class ChannelMonitor:
                             shaft.name, teeth, tsa, n, (number + 1) * per_rev, per_rev, na4
                         )
                     )
+        keep = [r.keep_from for r in self._resamplers]
+        if None not in keep:  # every shaft has consumed a revolution: trim what none needs
+            self._filtered.drop_before(min(k for k in keep if k is not None))
         if self._pending_frames:
             # Frames still waiting for their speed need the knots around their start.
             k = int(np.searchsorted(clock.t, self._pending_frames[0][0] / self.fs)) - 1

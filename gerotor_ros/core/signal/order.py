@@ -198,6 +198,32 @@ class PrefilterFir:
         return np.convolve(data, self.taps, mode='valid')
 
 
+class FilteredSamples:
+    """Anti-alias filtered samples of one channel, as the resamplers of its shafts read them.
+
+    ``data[i]`` is the filtered value at stream time ``(f0 + i) / fs``: the causal FIR's
+    group delay ``delay`` is taken out of the time axis by starting ``f0`` at ``-delay``.
+    """
+
+    def __init__(self, delay: int) -> None:
+        self.delay = delay
+        self.data = np.empty(0)
+        self.f0 = -delay
+        self.received = 0  # raw samples that went into the filter
+
+    def append(self, filtered: FloatArray, raw_count: int) -> None:
+        """Append the filter's output for ``raw_count`` new raw samples."""
+        self.data = np.concatenate([self.data, filtered]) if self.data.size else filtered
+        self.received += raw_count
+
+    def drop_before(self, index: int) -> None:
+        """Forget samples before stream index ``index`` (never past the buffered ones)."""
+        k = min(index - self.f0, self.data.size)
+        if k > 0:
+            self.data = self.data[k:]
+            self.f0 += k
+
+
 @dataclass(frozen=True)
 class ShaftSpec:
     """A shaft of the train: its name and its speed ratio to the input shaft (z1 / z_shaft)."""
@@ -240,7 +266,7 @@ class OrderResampler:
         shaft: ShaftSpec,
         samples_per_rev: int,
         min_speed_rpm: float = 300.0,
-        prefilter_delay: int | None = None,
+        shared: FilteredSamples | None = None,
     ) -> None:
         if samples_per_rev < 8:
             raise SignalError(f'samples_per_rev must be >= 8, got {samples_per_rev}')
@@ -250,32 +276,27 @@ class OrderResampler:
         self.shaft = shaft
         self.m = samples_per_rev
         self.cutoff_hz = anti_alias_cutoff_hz(fs, shaft, samples_per_rev, min_speed_rpm)
-        # With prefilter_delay the caller has already low-passed the samples (one FIR shared by
-        # the shafts of a channel) with that group delay.
-        self._fir = (
-            np.array([1.0]) if prefilter_delay is not None else anti_alias_fir(fs, self.cutoff_hz)
-        )
-        self._delay = prefilter_delay if prefilter_delay is not None else (self._fir.size - 1) // 2
-        self._history = np.zeros(self._fir.size - 1)
-        self._filtered = np.empty(0)  # filtered samples, first one is stream index _f0
-        self._f0 = -self._delay  # filtered sample i corresponds to raw time (i) / fs
-        self._received = 0
+        # With ``shared`` the caller low-passes the samples once (one FIR for the shafts of a
+        # channel) into a buffer that every shaft's resampler reads and the caller trims.
+        self._fir: PrefilterFir | None = None
+        if shared is None:
+            self._fir = PrefilterFir(anti_alias_fir(fs, self.cutoff_hz))
+            shared = FilteredSamples(self._fir.delay)
+        self.samples = shared
+        self.keep_from: int | None = None  # first stream index a later revolution can need
         self.next_rev: int | None = None
 
     @property
     def delay_s(self) -> float:
         """Return the anti-alias filter's group delay (s), compensated internally."""
-        return float(self._delay / self.fs)
+        return float(self.samples.delay / self.fs)
 
     def add_samples(self, x: FloatArray) -> None:
-        """Append raw samples (stream order)."""
+        """Append raw samples (stream order); only for a resampler with its own filter."""
+        if self._fir is None:
+            raise SignalError('this resampler reads a shared buffer: append samples to it')
         x = np.asarray(x, dtype=np.float64)
-        data = np.concatenate([self._history, x])
-        y = np.convolve(data, self._fir, mode='valid') if self._fir.size > 1 else x.copy()
-        self._history = data[-(self._fir.size - 1) :] if self._fir.size > 1 else np.empty(0)
-        # Output y[i] is the filtered value at raw index (received + i - delay).
-        self._filtered = np.concatenate([self._filtered, y])
-        self._received += x.size
+        self.samples.append(self._fir(x), x.size)
 
     def revolutions(self, clock: AngleClock) -> tuple[FloatArray, FloatArray]:
         """Return (revolution numbers, resampled rows) completed so far; consumes them."""
@@ -284,7 +305,8 @@ class OrderResampler:
         per_rev = 2 * np.pi / self.shaft.ratio  # input-shaft angle of one tracked revolution
         if self.next_rev is None:
             self.next_rev = int(math.ceil(clock.valid_from / per_rev))
-        last_raw = self._received - 1 - self._delay - 2  # interpolation needs 2 samples ahead
+        buf = self.samples
+        last_raw = buf.received - 1 - buf.delay - 2  # interpolation needs 2 samples ahead
         theta_limit = clock.valid_until
         # Rounding may make this one too many; the kernel checks each revolution exactly.
         room = int(math.floor(theta_limit / per_rev)) - self.next_rev + 1
@@ -293,21 +315,18 @@ class OrderResampler:
         rows = np.empty((room, self.m))
         first = self.next_rev
         count, gap = kernels.resample_revolutions(
-            clock.theta, clock.t, self._filtered, float(self._f0), self.fs, per_rev,
+            clock.theta, clock.t, buf.data, float(buf.f0), self.fs, per_rev,
             first, self.m, theta_limit, float(last_raw), rows,
         )  # fmt: skip
         if gap:
             raise SignalError('revolution starts before the buffered samples (gap in the stream)')
         self.next_rev = first + count
-        # Keep only the samples still needed (a few before the next revolution); only when a
-        # revolution was consumed, the start of the next one moved.
+        # Only samples from a few before the next revolution are still needed; that start
+        # moved only if a revolution was consumed.
         if count and clock.valid_from < math.inf:
             theta_next = max(self.next_rev * per_rev, clock.valid_from)
             if theta_next <= clock.valid_until:
-                keep_from = int(clock.time_at(np.array([theta_next]))[0] * self.fs) - 4 - self._f0
-                # Never past the buffered samples: the next ones must keep their index.
-                keep_from = min(keep_from, self._filtered.size)
-                if keep_from > 0:
-                    self._filtered = self._filtered[keep_from:]
-                    self._f0 += keep_from
+                self.keep_from = int(clock.time_at(np.array([theta_next]))[0] * self.fs) - 4
+                if self._fir is not None:
+                    buf.drop_before(self.keep_from)
         return np.arange(first, first + count, dtype=np.float64), rows[:count]
