@@ -6,7 +6,17 @@ from setuptools import find_packages, setup
 
 PACKAGE = 'gerotor_ros'
 # One console script per node (gerotor_ros/nodes/<name>.py exposes main()).
-NODES = ['band_rms', 'daq', 'detector', 'encoder', 'player', 'recorder', 'sim_rig', 'tsa']
+NODES = [
+    'band_rms',
+    'daq',
+    'detector',
+    'encoder',
+    'monitors',
+    'player',
+    'recorder',
+    'sim_rig',
+    'tsa',
+]
 
 setup(
     name=PACKAGE,

@@ -42,6 +42,8 @@ def proc_stats(pid: int) -> tuple[float, float]:
     return cpu, rss
 
 
+COMPOSED = False
+"""``--composed``: the three monitors as one ``monitors`` process instead of three."""
 PROFILE: set[str] = set()
 """Nodes to run under cProfile (``--profile NODE``), stats written to ``/tmp/<node>-<n>ch.prof``."""
 
@@ -76,11 +78,23 @@ def run(channels: int, seconds: float, block: int = 1024) -> None:
         else [f'accel_{k}' for k in 'xyz'] + [f'ch{k}' for k in range(4)]
     )
     vib[0] = 'accel_x'
-    procs = {
-        'band_rms': start('band_rms', [], env, tmp),
-        'tsa': start('tsa', ['-p', f'channels:=[{",".join(vib)}]'], env, tmp),
-        'detector': start('detector', [], env, tmp),
-    }
+    channels_arg = ['-p', f'channels:=[{",".join(vib)}]']
+    if COMPOSED:
+        # One process: the params files of the three nodes, channels set for tsa only.
+        files = [a for n in ('band_rms', 'tsa', 'detector')
+                 for a in ('--params-file', str(CONFIG / f'{n}.yaml'))]  # fmt: skip
+        # A -p on the command line would reach all three nodes: tsa's channels via a file.
+        extra = Path(tmp) / 'tsa_channels.yaml'
+        extra.write_text(f'/**/tsa:\n  ros__parameters:\n    channels: [{", ".join(vib)}]\n')
+        argv = [str(BIN / 'monitors'), '--ros-args', *files, '--params-file', str(extra)]
+        procs = {'monitors': subprocess.Popen(argv, env=env, cwd=tmp, stdout=subprocess.DEVNULL,
+                                              stderr=subprocess.DEVNULL)}  # fmt: skip
+    else:
+        procs = {
+            'band_rms': start('band_rms', [], env, tmp),
+            'tsa': start('tsa', channels_arg, env, tmp),
+            'detector': start('detector', [], env, tmp),
+        }
     context = rclpy.Context()
     rclpy.init(context=context)
     node = rclpy.create_node('bench', context=context)
@@ -180,8 +194,12 @@ def main() -> None:
                         help='DAQ block sizes (samples per daq/frames message)')  # fmt: skip
     parser.add_argument('--profile', action='append', default=[], metavar='NODE',
                         help='run NODE under cProfile (figures then include its overhead)')  # fmt: skip
+    parser.add_argument('--composed', action='store_true',
+                        help='run the monitors composed in one process (the monitors executable)')  # fmt: skip
     args = parser.parse_args()
     PROFILE.update(args.profile)
+    global COMPOSED
+    COMPOSED = args.composed
     for block in args.blocks:
         for channels in args.channels:
             run(channels, args.seconds, block)

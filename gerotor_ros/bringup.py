@@ -18,7 +18,6 @@ from typing import Any, TextIO
 
 from gerotor_ros.paths import config_dir, scenario_file
 
-NODES = ('sim_rig', 'band_rms', 'tsa', 'detector')
 LEVEL_NAMES = {0: 'OK', 1: 'WARN', 2: 'ERROR', 3: 'STALE'}
 
 
@@ -62,26 +61,44 @@ def level_name(level: bytes | int) -> str:
     return LEVEL_NAMES.get(value, str(value))
 
 
+MONITORS = ('band_rms', 'tsa', 'detector')
+"""The nodes the composed ``monitors`` executable hosts."""
+
+
 def _node_command(node: str, scenario: Path | None, extra: list[str]) -> list[str]:
     exe = Path(sys.executable).parent / node
-    argv = [str(exe), '--ros-args', '--params-file', str(config_dir() / f'{node}.yaml')]
+    hosted = MONITORS if node == 'monitors' else (node,)
+    argv = [str(exe), '--ros-args']
+    for name in hosted:
+        argv += ['--params-file', str(config_dir() / f'{name}.yaml')]
     if scenario is not None:
         argv += ['--params-file', str(scenario)]
     return argv + extra
 
 
+def graph_nodes(record: bool) -> list[str]:
+    """Return the ROS node names the monitors (and the recorder) bring up."""
+    return [*MONITORS, *(['recorder'] if record else [])]
+
+
 def start_graph(
-    scenario: str | None, log_dir: Path, sim_args: list[str], record: Path | None = None
+    scenario: str | None,
+    log_dir: Path,
+    sim_args: list[str],
+    record: Path | None = None,
+    composed: bool = False,
 ) -> dict[str, subprocess.Popen[bytes]]:
     """Start the monitors (and the recorder) with their log files in ``log_dir``.
 
-    The source (sim_rig) is started by :func:`start_source` once these are up, so that no
-    subscriber misses the first frames.
+    With ``composed`` the three monitors run in one ``monitors`` process. The source
+    (sim_rig) is started by :func:`start_source` once these are up, so that no subscriber
+    misses the first frames.
     """
     log_dir.mkdir(parents=True, exist_ok=True)
     path = scenario_file(scenario) if scenario else None
     procs = {}
-    for node in NODES[1:] + (('recorder',) if record is not None else ()):
+    monitors = ('monitors',) if composed else MONITORS
+    for node in monitors + (('recorder',) if record is not None else ()):
         extra = ['-p', f'output:={record}'] if node == 'recorder' else []
         log = (log_dir / f'{node}.log').open('wb')
         procs[node] = subprocess.Popen(
@@ -124,8 +141,12 @@ def run_up(
     rate_factor: float,
     stream: TextIO = sys.stdout,
     record: Path | None = None,
+    composed: bool = False,
 ) -> RigStatus:
-    """Run the graph until Ctrl-C or the end of ``duration_s`` simulated seconds."""
+    """Run the graph until Ctrl-C or the end of ``duration_s`` simulated seconds.
+
+    ``composed`` runs the three monitors in one process (``monitors``).
+    """
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
@@ -144,7 +165,7 @@ def run_up(
         sim_args += ['-p', f'duration_s:={duration_s}']
     status = RigStatus()
     tty = stream.isatty()
-    procs = start_graph(scenario, out / 'logs', sim_args, record)
+    procs = start_graph(scenario, out / 'logs', sim_args, record, composed)
     context = None
     node = None
     executor = None
@@ -162,7 +183,8 @@ def run_up(
         executor.add_node(node)
         start = time.monotonic()
         # Wait until every monitor (and the recorder) is on the graph, then start the source.
-        wanted = {f'/gerotor/{n}' for n in procs}
+        subscribers = graph_nodes(record is not None)
+        wanted = {f'/gerotor/{n}' for n in subscribers}
         deadline = time.monotonic() + 30.0
         while time.monotonic() < deadline and context.ok():
             executor.spin_once(timeout_sec=0.1)
@@ -171,7 +193,7 @@ def run_up(
                 break
         executor.spin_once(timeout_sec=0.5)
         # Every monitor and the recorder subscribe to daq/frames: the source waits for them all.
-        sim_args = [*sim_args, '-p', f'wait_for_subscribers:={len(procs)}']
+        sim_args = [*sim_args, '-p', f'wait_for_subscribers:={len(subscribers)}']
         procs = {'sim_rig': start_source(scenario, out / 'logs', sim_args), **procs}
 
         def on_diag(msg: Any) -> None:

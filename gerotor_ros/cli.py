@@ -105,7 +105,14 @@ def _cmd_up(args: argparse.Namespace) -> int:
     from gerotor_ros.bringup import run_up
 
     record = Path(args.record) if args.record else None
-    status = run_up(args.scenario, Path(args.out), args.duration, args.rate_factor, record=record)
+    status = run_up(
+        args.scenario,
+        Path(args.out),
+        args.duration,
+        args.rate_factor,
+        record=record,
+        composed=args.composed,
+    )
     raised = [a for a in status.alerts if a.level in ('WARN', 'ERROR')]
     logs = Path(args.out) / 'logs'
     print(f'{len(raised)} alert level change(s) to WARN/ERROR; node logs in {logs}')
@@ -211,6 +218,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     up.add_argument('--out', default='out/up', help='directory for the node logs')
     up.add_argument('--record', metavar='BAG', help='also record the run into this bag directory')
+    up.add_argument(
+        '--composed',
+        action='store_true',
+        help='run band_rms, tsa and detector in one process (less CPU, less isolation)',
+    )
     up.set_defaults(func=_cmd_up)
 
     bag = sub.add_parser('bag', help='bag tools')

@@ -6,17 +6,23 @@ import signal
 import subprocess
 import time
 
+import pytest
 from conftest import BIN
 
 
-def test_up_runs_a_scenario_records_it_and_reports_the_alerts(ros_env, tmp_path):
+@pytest.mark.parametrize('composed', [False, True], ids=['processes', 'composed'])
+def test_up_runs_a_scenario_records_it_and_reports_the_alerts(ros_env, tmp_path, composed):
     bag = tmp_path / 'bag'
     done = subprocess.run(
         [str(BIN / 'gerotor'), 'up', 'backlash_impacts', '--duration', '3', '--out', str(tmp_path / 'up'),
-         '--record', str(bag)],
+         '--record', str(bag), *(['--composed'] if composed else [])],
         capture_output=True, text=True, env=ros_env, timeout=120,
     )  # fmt: skip
     assert done.returncode == 0, done.stdout + done.stderr
+    # The monitors ran as one process or as three, and every one exited cleanly.
+    expected = {'monitors'} if composed else {'band_rms', 'tsa', 'detector'}
+    for name in expected | {'recorder'}:
+        assert f"'{name}': 0" in done.stdout, done.stdout
     assert (
         'ALERT gerotor/backlash_impact: ERROR' in done.stdout
         or 'ALERT gerotor/backlash_impact: WARN' in done.stdout

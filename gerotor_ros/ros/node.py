@@ -127,26 +127,39 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
     A bad parameter or any core error during construction is printed as one line on stderr
     (exit code 2) instead of a traceback.
     """
+    return run_nodes([factory], args)
+
+
+def run_nodes(factories: Sequence[Callable[[], Node]], args: Sequence[str] | None = None) -> int:
+    """Run several nodes in one process and one executor (see :func:`run_node`).
+
+    One executor wake-up serves every node whose input is ready, so nodes that subscribe to
+    the same stream cost less together than as separate processes (rclpy's per-message
+    overhead is paid per process). Each node still reads its own parameters
+    (``/**/<node>:`` keys of the params files).
+    """
     rclpy.init(args=list(args) if args is not None else None)
-    node = None
+    nodes: list[Node] = []
     try:
         try:
-            node = factory()
+            for factory in factories:
+                nodes.append(factory())
         except (ParameterError, GerotorError) as exc:
             print(f'error: {exc}', file=sys.stderr)
             return 2
-        # rclpy's EventsExecutor spun at 50 % CPU per process with our timers and delivered
-        # nothing here (Kilted wheels); the single-threaded executor is used.
+        # rclpy's EventsExecutor spun at 100 % CPU in spin() and lost events in spin_once()
+        # here (Kilted wheels); the single-threaded executor is used.
         executor = SingleThreadedExecutor()
-        executor.add_node(node)
+        for node in nodes:
+            executor.add_node(node)
         executor.spin()
     except NodeFinishedError as done:
-        if node is not None:
-            node.get_logger().info(str(done))
+        if nodes:
+            nodes[0].get_logger().info(str(done))
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
-        if node is not None:
+        for node in nodes:
             node.destroy_node()
         if rclpy.ok():
             rclpy.shutdown()
