@@ -117,3 +117,21 @@ def test_not_a_bag_is_a_clear_error(tmp_path):
     (tmp_path / 'empty').mkdir()
     done = _gerotor('bag', 'info', str(tmp_path / 'empty'), cwd=tmp_path)
     assert done.returncode == 2 and 'not a bag' in done.stderr
+
+
+def test_replay_batches_give_the_results_of_block_by_block_processing(tmp_path, monkeypatch):
+    import gerotor_ros.bag.replay as replay
+
+    names, samples = synthetic_stream(4.0, 1100.0)
+    write_bag(tmp_path / 'bag', names, samples, drop_blocks=(100,))  # with a gap
+    batched, _ = replay_bag(tmp_path / 'bag')
+    monkeypatch.setattr(replay, 'BATCH_SAMPLES', 1)  # every bag block on its own
+    single, _ = replay_bag(tmp_path / 'bag')
+    assert batched.blocks == single.blocks == samples.shape[0] // 1024 - 1
+    assert batched.gaps == single.gaps and len(batched.gaps) == 1
+    assert len(batched.frames) == len(single.frames) > 0
+    for (ch_a, start_a, va), (ch_b, start_b, vb) in zip(batched.frames, single.frames):
+        assert (ch_a, start_a) == (ch_b, start_b)
+        assert va == pytest.approx(vb, rel=1e-9, abs=1e-12, nan_ok=True)
+    a, b = batched.channels['accel_x'], single.channels['accel_x']
+    assert np.allclose(a.tsa['input'].tsa, b.tsa['input'].tsa, rtol=1e-9, atol=1e-12)

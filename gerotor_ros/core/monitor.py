@@ -277,11 +277,12 @@ class ChannelMonitor:
         keep = [r.keep_from for r in self._resamplers]
         if None not in keep:  # every shaft has consumed a revolution: trim what none needs
             self._filtered.drop_before(min(k for k in keep if k is not None))
-        if self._pending_frames:
-            # Frames still waiting for their speed need the knots around their start.
-            k = int(np.searchsorted(clock.t, self._pending_frames[0][0] / self.fs)) - 1
-            if clock.theta.size:
-                lowest = min(lowest, float(clock.theta[max(k, 0)]))
+        # Frames waiting for their speed, and the frame being filled, need the knots from
+        # the one before their start (the speed is measured over the whole frame).
+        first_needed = self._pending_frames[0][0] if self._pending_frames else self._buffer_start
+        if clock.theta.size:
+            k = int(np.searchsorted(clock.t, first_needed / self.fs)) - 1
+            lowest = min(lowest, float(clock.theta[max(k, 0)]))
         if math.isfinite(lowest):
             self.angle.release(self, lowest)
         return out

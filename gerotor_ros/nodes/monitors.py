@@ -15,6 +15,7 @@ from gerotor_ros.nodes.detector import DetectorNode
 from gerotor_ros.nodes.tsa import TsaNode
 from gerotor_ros.ros.node import run_nodes
 
+
 def main(args: list[str] | None = None) -> int:
     """Run band_rms, tsa and detector in one process (console script)."""
     return run_nodes([BandRmsNode, TsaNode, DetectorNode], args)
