@@ -67,13 +67,13 @@ def test_frames_logged_before_daq_info_are_held_and_analysed_like_the_live_nodes
     names, samples = synthetic_stream(3.0, 1200.0)
     write_bag(tmp_path / 'late', names, samples)
     write_bag(tmp_path / 'early', names, samples, info_after_blocks=20)
-    late, _ = replay_bag(tmp_path / 'late')
-    early, contents = replay_bag(tmp_path / 'early')
+    late, _ = replay_bag(tmp_path / 'late', keep_frames=True)
+    early, contents = replay_bag(tmp_path / 'early', keep_frames=True)
     assert contents.problems == []
     assert early.blocks == late.blocks == samples.shape[0] // 1024
     assert early.frames == late.frames
     a, b = early.channels['accel_x'], late.channels['accel_x']
-    assert a.frame_values == b.frame_values and np.array_equal(a.power, b.power)
+    assert a.summary() == b.summary() and np.array_equal(a.power, b.power)
     assert np.array_equal(a.tsa['input'].tsa, b.tsa['input'].tsa)
 
 
@@ -82,7 +82,7 @@ def test_a_gap_is_found_and_the_replay_restarts_after_it(tmp_path):
     write_bag(tmp_path / 'bag', names, samples, drop_blocks=(100, 101))
     info = bag_info(tmp_path / 'bag')
     assert len(info['gaps']) == 1 and info['gaps'][0]['missing_blocks'] == 2
-    result, _ = replay_bag(tmp_path / 'bag')
+    result, _ = replay_bag(tmp_path / 'bag', keep_frames=True)
     assert len(result.gaps) == 1
     assert result.gaps[0]['missing_s'] == pytest.approx(2 * 1024 / 51200)
     assert operating_point(result)['input_speed_rpm'] == pytest.approx(1000.0, rel=1e-3)
@@ -124,9 +124,9 @@ def test_replay_batches_give_the_results_of_block_by_block_processing(tmp_path, 
 
     names, samples = synthetic_stream(4.0, 1100.0)
     write_bag(tmp_path / 'bag', names, samples, drop_blocks=(100,))  # with a gap
-    batched, _ = replay_bag(tmp_path / 'bag')
+    batched, _ = replay_bag(tmp_path / 'bag', keep_frames=True)
     monkeypatch.setattr(replay, 'BATCH_SAMPLES', 1)  # every bag block on its own
-    single, _ = replay_bag(tmp_path / 'bag')
+    single, _ = replay_bag(tmp_path / 'bag', keep_frames=True)
     assert batched.blocks == single.blocks == samples.shape[0] // 1024 - 1
     assert batched.gaps == single.gaps and len(batched.gaps) == 1
     assert len(batched.frames) == len(single.frames) > 0

@@ -75,7 +75,7 @@ def test_a_recorded_run_holds_every_message_reads_without_project_code_and_repla
     from gerotor_ros.bag.store import deserialize, read_messages
 
     assert bag_info(bag)['gaps'] == []
-    result, contents = replay_bag(bag)
+    result, contents = replay_bag(bag, keep_frames=True)
     assert contents.problems == []
     replay = {start: values for channel, start, values in result.frames if channel == 'accel_x'}
     live = []

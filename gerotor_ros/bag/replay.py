@@ -65,7 +65,10 @@ class ChannelSummary:
 
     name: str
     unit: str
-    frame_values: list[dict[str, float]] = field(default_factory=list)
+    frames: int = 0
+    # Running sums over the frames of each value (finite ones): its sum, sum of squares and
+    # count. The report needs only these, so memory does not grow with the bag's length.
+    sums: dict[str, list[float]] = field(default_factory=dict)
     power: FloatArray | None = None
     freqs: FloatArray | None = None
     spectra: int = 0
@@ -82,20 +85,30 @@ class ChannelSummary:
             return
         self.spectra += 1
 
+    def add_frame(self, values: dict[str, float]) -> None:
+        """Accumulate one frame's feature values."""
+        self.frames += 1
+        for key, value in values.items():
+            if math.isfinite(value):
+                acc = self.sums.setdefault(key, [0.0, 0.0, 0])
+                acc[0] += value
+                acc[1] += value * value
+                acc[2] += 1
+
     def summary(self) -> dict[str, Any]:
         """Return the channel block of report.json (power-averaged over the frames)."""
-        out: dict[str, Any] = {'unit': self.unit, 'frames': len(self.frame_values)}
+        out: dict[str, Any] = {'unit': self.unit, 'frames': self.frames}
         for key, name in (
             ('rms', 'rms_overall'),
             ('rms0', 'rms0'),
             ('rms1', 'rms1'),
             ('rms2', 'rms2'),
         ):
-            values = [f[key] for f in self.frame_values if key in f and math.isfinite(f[key])]
-            out[name] = float(np.sqrt(np.mean(np.square(values)))) if values else None
+            acc = self.sums.get(key)
+            out[name] = math.sqrt(acc[1] / acc[2]) if acc else None
         for key in ('mesh_h1', 'mesh_h2', 'mesh_h3', 'kurtosis', 'envelope_pump_line'):
-            values = [f[key] for f in self.frame_values if key in f and math.isfinite(f[key])]
-            out[key] = float(np.mean(values)) if values else None
+            acc = self.sums.get(key)
+            out[key] = acc[0] / acc[2] if acc else None
         if self.dba:
             out['dba'] = float(10 * np.log10(np.mean(10 ** (np.asarray(self.dba) / 10))))
         out['tsa'] = {
@@ -126,9 +139,12 @@ class Pipeline:
     :class:`AlarmRule` per rule on the detector channel's frame features.
     """
 
-    def __init__(self, info: StreamInfo) -> None:
+    def __init__(self, info: StreamInfo, keep_frames: bool = False) -> None:
         self.info = info
         self.fs = info.sample_rate_hz
+        # Every frame's features, kept only on request (tests compare them with the live
+        # nodes'): the report needs none of them, and a long bag has millions.
+        self.keep_frames = keep_frames
         self.tsa_params = node_values('tsa')
         self.det_params = node_values('detector')
         self.band_params = node_values('band_rms')
@@ -218,10 +234,11 @@ class Pipeline:
 
     def _frame(self, channel: str, frame: FrameFeatures) -> None:
         summary = self.channels[channel]
-        summary.frame_values.append(frame.values)
+        summary.add_frame(frame.values)
         start = self.origin + frame.start_index
         t = start / self.fs
-        self.frames.append((channel, start, {'speed_rpm': frame.speed_rpm, **frame.values}))
+        if self.keep_frames:
+            self.frames.append((channel, start, {'speed_rpm': frame.speed_rpm, **frame.values}))
         if channel == self.det_params['channel']:
             if math.isfinite(frame.speed_rpm):
                 self.speeds.append((t, frame.speed_rpm))
@@ -341,9 +358,14 @@ def run_stream(info: StreamInfo, blocks: Any) -> PipelineResult:
 
 
 def replay_bag(
-    bag: Path, progress: Callable[[float, float], None] | None = None
+    bag: Path,
+    progress: Callable[[float, float], None] | None = None,
+    keep_frames: bool = False,
 ) -> tuple[PipelineResult, BagContents]:
     """Run the live pipeline on a bag; return its result and what the bag held.
+
+    ``keep_frames`` keeps every frame's features in ``result.frames`` (memory grows with
+    the bag); without it they are only summed into the channel summaries.
 
     Raises
     ------
@@ -356,6 +378,7 @@ def replay_bag(
     # Frames logged before daq/info are held (as the live nodes do) up to the same limit.
     held: list[Any] = []
     early = 0
+    reported = 0  # blocks at the last progress report
 
     def add_frame(msg: Any, feeder: SpectrumFeeder) -> None:
         pipe = feeder.pipe
@@ -370,7 +393,9 @@ def replay_bag(
             )
             return
         feeder.add(stamp, block)
-        if progress is not None and pipe.blocks % 500 == 0:
+        nonlocal reported
+        if progress is not None and pipe.blocks - reported >= 500:
+            reported = pipe.blocks
             progress(pipe.next_index / pipe.fs, contents.duration_s)
 
     for msg in read_messages(bag, contents=contents):
@@ -379,7 +404,7 @@ def replay_bag(
                 info = StreamInfo.from_json(deserialize(msg, store).data)
             except SignalError as exc:
                 raise BagError(f'{bag}: daq/info is not usable: {exc}') from None
-            feeder = SpectrumFeeder(Pipeline(info))
+            feeder = SpectrumFeeder(Pipeline(info, keep_frames))
             for early_msg in held:
                 add_frame(early_msg, feeder)
             held.clear()
