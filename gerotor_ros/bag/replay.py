@@ -381,6 +381,7 @@ def replay_bag(
     reported = 0  # blocks at the last progress report
 
     def add_frame(msg: Any, feeder: SpectrumFeeder) -> None:
+        nonlocal reported
         pipe = feeder.pipe
         try:
             names, block, stamp = frames_of(deserialize(msg, store))
@@ -393,7 +394,6 @@ def replay_bag(
             )
             return
         feeder.add(stamp, block)
-        nonlocal reported
         if progress is not None and pipe.blocks - reported >= 500:
             reported = pipe.blocks
             progress(pipe.next_index / pipe.fs, contents.duration_s)

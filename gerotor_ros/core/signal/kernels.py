@@ -35,22 +35,30 @@ def _pchip_slope(theta: FloatArray, t: FloatArray, k: int) -> float:
 
 
 @numba.njit(cache=True, error_model='numpy', inline='always')
-def _hermite(theta: FloatArray, t: FloatArray, k: int, q: float) -> float:
-    """PCHIP value between knots ``k`` and ``k + 1`` at angle ``q``."""
+def _segment(
+    theta: FloatArray, t: FloatArray, k: int
+) -> tuple[float, float, float, float, float, float]:
+    """Return the PCHIP cubic between knots ``k`` and ``k + 1`` in powers of s.
+
+    ``(x0, 1/h, c0, c1, c2, c3)`` with ``t = c0 + s (c1 + s (c2 + s c3))`` and
+    ``s = (theta - x0) / h``: the Hermite form with the Fritsch-Carlson end slopes, computed
+    once per segment (knots change about once a revolution, queries every 1/m of one).
+    """
     x0 = theta[k]
     hh = theta[k + 1] - x0
-    s = (q - x0) / hh
-    one_s = 1.0 - s
-    h00 = (1.0 + 2.0 * s) * one_s * one_s
-    h10 = s * one_s * one_s
-    h01 = s * s * (3.0 - 2.0 * s)
-    h11 = s * s * (s - 1.0)
-    return float(
-        h00 * t[k]
-        + h10 * hh * _pchip_slope(theta, t, k)
-        + h01 * t[k + 1]
-        + h11 * hh * _pchip_slope(theta, t, k + 1)
-    )
+    y0 = t[k]
+    y1 = t[k + 1]
+    m0 = hh * _pchip_slope(theta, t, k)
+    m1 = hh * _pchip_slope(theta, t, k + 1)
+    return x0, 1.0 / hh, y0, m0, 3.0 * (y1 - y0) - 2.0 * m0 - m1, 2.0 * (y0 - y1) + m0 + m1
+
+
+@numba.njit(cache=True, error_model='numpy', inline='always')
+def _cubic(seg: tuple[float, float, float, float, float, float], q: float) -> float:
+    """Evaluate a :func:`_segment` cubic at angle ``q``."""
+    x0, inv_h, c0, c1, c2, c3 = seg
+    s = (q - x0) * inv_h
+    return c0 + s * (c1 + s * (c2 + s * c3))
 
 
 @numba.njit(cache=True, error_model='numpy')
@@ -63,13 +71,19 @@ def pchip_eval(theta: FloatArray, t: FloatArray, query: FloatArray) -> FloatArra
     n = theta.size
     out = np.empty(query.size)
     k = 1
+    seg = _segment(theta, t, k)
     for i in range(query.size):
         q = query[i]
+        moved = False
         if k > 1 and q < theta[k]:
             k = 1
+            moved = True
         while k < n - 3 and theta[k + 1] <= q:
             k += 1
-        out[i] = _hermite(theta, t, k, q)
+            moved = True
+        if moved:
+            seg = _segment(theta, t, k)
+        out[i] = _cubic(seg, q)
     return out
 
 
@@ -103,8 +117,7 @@ def resample_revolutions(
     n = theta.size
     count = 0
     k = 1
-    seg = -1  # knot segment whose cubic is in (x0, inv_h, c0..c3)
-    x0 = inv_h = c0 = c1 = c2 = c3 = 0.0
+    seg = _segment(theta, t, k)
     while count < out.shape[0]:
         r = first_rev + count
         if (r + 1) * per_rev > theta_limit:
@@ -114,29 +127,15 @@ def resample_revolutions(
         k_last = k
         while k_last < n - 3 and theta[k_last + 1] <= q_last:
             k_last += 1
-        if _hermite(theta, t, k_last, q_last) * fs > last_raw:
+        if _cubic(_segment(theta, t, k_last), q_last) * fs > last_raw:
             break
         for j in range(m):
             q = (r + j / m) * per_rev
-            while k < n - 3 and theta[k + 1] <= q:
-                k += 1
-            if k != seg:
-                # The segment's Hermite cubic in powers of s (knots change ~once per
-                # revolution, samples every 1/m of one).
-                seg = k
-                x0 = theta[k]
-                hh = theta[k + 1] - x0
-                inv_h = 1.0 / hh
-                y0 = t[k]
-                y1 = t[k + 1]
-                m0 = hh * _pchip_slope(theta, t, k)
-                m1 = hh * _pchip_slope(theta, t, k + 1)
-                c0 = y0
-                c1 = m0
-                c2 = 3.0 * (y1 - y0) - 2.0 * m0 - m1
-                c3 = 2.0 * (y0 - y1) + m0 + m1
-            s = (q - x0) * inv_h
-            pos = (c0 + s * (c1 + s * (c2 + s * c3))) * fs - f0
+            if theta[k + 1] <= q and k < n - 3:
+                while k < n - 3 and theta[k + 1] <= q:
+                    k += 1
+                seg = _segment(theta, t, k)
+            pos = _cubic(seg, q) * fs - f0
             if j == 0 and pos < 1.0:
                 return count, True
             i = int(math.floor(pos))

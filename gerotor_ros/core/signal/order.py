@@ -190,7 +190,7 @@ class PrefilterFir:
 
     def __call__(self, x: FloatArray) -> FloatArray:
         if self.taps.size == 1:
-            return np.asarray(x, dtype=np.float64)
+            return np.array(x, dtype=np.float64)  # a copy: buffers must not alias the input
         data = np.concatenate([self._history, x])
         self._history = data[-(self.taps.size - 1) :]
         # Direct convolution: for a few hundred taps and ~1k-sample blocks it is 3x faster
