@@ -109,9 +109,12 @@ def test_sqlite3_storage_works_too(launch, ros_client, tmp_path):
     assert info['gaps'] == [] and info['stream']['source'] == 'sim'
 
 
-def test_after_a_hard_kill_the_written_chunks_are_still_readable(launch, ros_client, tmp_path):
+@pytest.mark.parametrize('storage', ['mcap', 'sqlite3'])
+def test_after_a_hard_kill_the_written_chunks_are_still_readable(
+    launch, ros_client, tmp_path, storage
+):
     bag = tmp_path / 'killed'
-    recorder = launch('recorder', '-p', f'output:={bag}')
+    recorder = launch('recorder', '-p', f'output:={bag}', '-p', f'storage:={storage}')
     _wait_nodes(ros_client, {'/gerotor/recorder'}, [recorder])
     source = launch(
         'sim_rig',
@@ -132,6 +135,11 @@ def test_after_a_hard_kill_the_written_chunks_are_still_readable(launch, ros_cli
     assert info['topics']['/gerotor/daq/frames']['count'] >= 50
     assert any('no metadata.yaml' in p for p in info['problems'])
     assert info['gaps'] == []
+    # What was recovered is usable: the replay runs on it.
+    from gerotor_ros.bag.replay import replay_bag
+
+    result, _ = replay_bag(bag)
+    assert result.blocks == info['topics']['/gerotor/daq/frames']['count']
 
 
 def test_the_player_republishes_a_bag_with_its_timing_and_clock(launch, ros_client, tmp_path):

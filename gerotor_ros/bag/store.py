@@ -87,7 +87,7 @@ class BagWriter:
         self._open_part()
 
     def _open_part(self) -> None:
-        from rosbags.rosbag2 import Writer
+        from rosbags.rosbag2 import StoragePlugin, Writer
 
         path = (
             self.base
@@ -103,6 +103,13 @@ class BagWriter:
         self._bytes = 0
         self._first_ns: int | None = None
         self._last: dict[str, RawMessage] = {}
+        # rosbags keeps a sqlite3 part in one transaction until close: a killed recorder
+        # would leave an empty database. Committing every few MiB keeps what was written.
+        storage = getattr(self._writer, 'storage', None)
+        self._sqlite = (
+            getattr(storage, 'conn', None) if self.plugin == StoragePlugin.SQLITE3 else None
+        )
+        self._committed = 0
 
     def add_topic(self, topic: str, msgtype: str, latched: bool = False) -> None:
         """Declare a topic (its type must be in the ROS 2 typestore)."""
@@ -140,6 +147,9 @@ class BagWriter:
         self._writer.write(self._connection(topic), timestamp_ns, data)
         self._bytes += len(data)
         self.counts[topic] = self.counts.get(topic, 0) + 1
+        if self._sqlite is not None and self._bytes - self._committed >= SQLITE_COMMIT_BYTES:
+            self._sqlite.commit()
+            self._committed = self._bytes
         if topic in self._latched:
             self._last[topic] = RawMessage(topic, self._types[topic], timestamp_ns, bytes(data))
 
@@ -148,6 +158,11 @@ class BagWriter:
         if self._writer is not None:
             self._writer.close()
             self._writer = None
+
+
+SQLITE_COMMIT_BYTES = 2 * 2**20
+"""A sqlite3 bag part is committed every this many bytes of messages (about a second of the
+rated stream, frames + truth + encoder): a hard kill loses at most that much."""
 
 
 def bag_parts(path: Path) -> list[Path]:
@@ -214,6 +229,39 @@ def _read_recovered_mcap(part: Path, contents: BagContents) -> Iterator[RawMessa
             )
 
 
+def _read_recovered_sqlite(part: Path, contents: BagContents) -> Iterator[RawMessage]:
+    """Read the committed messages of a sqlite3 part whose recorder was killed.
+
+    Opening the database lets SQLite roll back the transaction the recorder had open (its
+    journal), as any reader of the file would: what was committed stays.
+    """
+    import sqlite3
+
+    db = sorted(part.glob('*.db3'))[0]
+    contents.problems.append(
+        f'{part} has no metadata.yaml (the recorder was killed?): read the committed '
+        f'messages of {db.name}'
+    )
+    try:
+        conn = sqlite3.connect(db)
+        try:
+            topics = {
+                row[0]: (row[1], row[2])
+                for row in conn.execute('SELECT id, name, type FROM topics')
+            }
+            rows = conn.execute(
+                'SELECT topic_id, timestamp, data FROM messages ORDER BY timestamp, id'
+            )
+            for topic_id, timestamp, data in rows:
+                if topic_id in topics:
+                    topic, msgtype = topics[topic_id]
+                    yield RawMessage(topic, msgtype, int(timestamp), bytes(data))
+        finally:
+            conn.close()
+    except sqlite3.DatabaseError as exc:
+        raise BagError(f'{db} is not a readable rosbag2 sqlite3 database: {exc}') from None
+
+
 def read_messages(
     path: Path, topics: Sequence[str] | None = None, contents: BagContents | None = None
 ) -> Iterator[RawMessage]:
@@ -232,7 +280,11 @@ def read_messages(
     contents = contents if contents is not None else BagContents()
     for part in bag_parts(path):
         if not (part / 'metadata.yaml').exists():
-            stream: Iterator[RawMessage] = _read_recovered_mcap(part, contents)
+            stream: Iterator[RawMessage] = (
+                _read_recovered_sqlite(part, contents)
+                if list(part.glob('*.db3')) and not list(part.glob('*.mcap'))
+                else _read_recovered_mcap(part, contents)
+            )
         else:
             stream = _read_part(part, topics, contents, Reader, ReaderError)
         for msg in stream:
