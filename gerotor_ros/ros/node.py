@@ -140,12 +140,16 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: Sequence[str] | Non
     """
     rclpy.init(args=list(args) if args is not None else None)
     nodes: list[Node] = []
+    where = ''
     try:
         try:
             for factory in factories:
+                where = (
+                    f' in {getattr(factory, "__name__", factory)}' if len(factories) > 1 else ''
+                )
                 nodes.append(factory())
         except (ParameterError, GerotorError) as exc:
-            print(f'error: {exc}', file=sys.stderr)
+            print(f'error{where}: {exc}', file=sys.stderr)
             return 2
         # rclpy's EventsExecutor spun at 100 % CPU in spin() and lost events in spin_once()
         # here (Kilted wheels); the single-threaded executor is used.
