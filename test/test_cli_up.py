@@ -91,3 +91,13 @@ def test_ctrl_c_during_start_up_stops_everything_too(ros_env, tmp_path):
     assert proc.returncode == 0, out
     time.sleep(0.5)
     assert _processes_in_domain(ros_env['ROS_DOMAIN_ID']) == []
+
+
+def test_the_composed_monitors_refuse_a_bad_parameter_and_name_its_node(ros_env):
+    done = subprocess.run(
+        [str(BIN / 'monitors'), '--ros-args', '-p', 'samples_per_rev:=3'],
+        capture_output=True, text=True, env=ros_env, timeout=60,
+    )  # fmt: skip
+    assert done.returncode == 2
+    assert "error in TsaNode: parameter 'samples_per_rev': value 3 is outside" in done.stderr
+    assert 'Traceback' not in done.stderr
