@@ -2,9 +2,9 @@
 
 import os
 
-# The monitors make many small numpy/BLAS calls per block; OpenBLAS worker threads spin
-# between them and doubled the CPU a node uses (measured in bench/bench_signal.py). One
-# thread per process unless the user says otherwise; this must run before numpy loads.
+# OpenBLAS worker threads spin between calls; when the monitors still made BLAS calls per
+# frame that doubled a node's CPU (bench/bench_signal.py). The chain avoids BLAS now; one
+# thread per process stays the default for the rest (it only applies before numpy loads).
 for _var in ('OPENBLAS_NUM_THREADS', 'OMP_NUM_THREADS', 'MKL_NUM_THREADS'):
     os.environ.setdefault(_var, '1')
 

@@ -127,7 +127,9 @@ def hann_power_from_rfft(spectrum: NDArray[np.complex128], n: int) -> NDArray[np
     if n % 2 == 0:
         scale[-1] = 1.0
     w = window_function('hann', n)
-    power *= scale / (n * float(np.dot(w, w)))
+    # A plain sum, not np.dot: a BLAS call of this size wakes OpenBLAS's worker threads,
+    # whose spinning doubled the chain's CPU when numpy was imported before gerotor_ros.
+    power *= scale / (n * float(np.sum(w * w)))
     return power
 
 
@@ -146,7 +148,8 @@ def weighted_rms_from_power(
 ) -> NDArray[np.float64]:
     """Return the A-weighted RMS (unit of the samples) from a power spectrum."""
     gain = a_weighting_power(freqs)
-    return np.asarray(np.sqrt(np.tensordot(gain, power, axes=(0, 0))))
+    weighted = gain * power if power.ndim == 1 else gain[:, None] * power
+    return np.asarray(np.sqrt(weighted.sum(axis=0)))  # no BLAS call (see hann_power_from_rfft)
 
 
 def spl_db(rms_pa: float | NDArray[np.float64]) -> NDArray[np.float64]:
