@@ -48,6 +48,28 @@ PROFILE: set[str] = set()
 """Nodes to run under cProfile (``--profile NODE``), stats written to ``/tmp/<node>-<n>ch.prof``."""
 
 
+def steal_ticks() -> int:
+    """Return the machine's stolen CPU time so far (clock ticks, all cores), from /proc/stat."""
+    return int(Path('/proc/stat').read_text().split('\n', 1)[0].split()[8])
+
+
+def calibration() -> float:
+    """Return a fixed numpy workload's rate (FFT + FIR of 16384 samples per second of CPU).
+
+    Printed with each configuration: the same code measures up to a third apart on this
+    shared machine from one minute to the next, and this shows the machine's speed then.
+    """
+    x = np.random.default_rng(0).standard_normal(16384)
+    taps = np.ones(157) / 157
+    start = time.process_time()
+    n = 0
+    while time.process_time() - start < 1.0:
+        np.fft.rfft(x)
+        np.convolve(x, taps, mode='valid')
+        n += 1
+    return n / (time.process_time() - start)
+
+
 def start(name: str, args: list[str], env: dict[str, str], cwd: str) -> subprocess.Popen[bytes]:
     argv = [str(BIN / name), '--ros-args', '--params-file', str(CONFIG / f'{name}.yaml'), *args]
     if name in PROFILE:
@@ -58,7 +80,7 @@ def start(name: str, args: list[str], env: dict[str, str], cwd: str) -> subproce
     )
 
 
-def run(channels: int, seconds: float, block: int = 1024) -> None:
+def run(channels: int, seconds: float, block: int = 1024) -> float:
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from sensor_msgs.msg import JointState, PointCloud2
@@ -161,7 +183,9 @@ def run(channels: int, seconds: float, block: int = 1024) -> None:
         elapsed = seconds - (t_end - time.monotonic())
         if 'a' not in marks and elapsed > 5.0:
             marks['a'] = (time.monotonic(), {n: proc_stats(p.pid) for n, p in procs.items()})
+            marks['steal'] = steal_ticks()
     marks['b'] = (time.monotonic(), {n: proc_stats(p.pid) for n, p in procs.items()})
+    steal = (steal_ticks() - marks['steal']) / TICKS / (marks['b'][0] - marks['a'][0])
     (ta, a), (tb, b) = marks['a'], marks['b']
     print(f'\n{channels} channels x 51.2 kHz, blocks of {block}, {tb - ta:.0f} s measured:')
     total = 0.0
@@ -172,7 +196,8 @@ def run(channels: int, seconds: float, block: int = 1024) -> None:
         print(
             f'  {name:9s} CPU {100 * share:5.1f} % of a core, RSS {a[name][1]:6.1f} -> {b[name][1]:6.1f} MiB'
         )
-    print(f'  monitors together: {100 * total:.1f} % of a core')
+    print(f'  monitors together: {100 * total:.1f} % of a core '
+          f'(CPU stolen by the hypervisor meanwhile: {100 * steal:.1f} % of a core)')  # fmt: skip
     lat = np.asarray(latencies[5:])
     if lat.size:
         print(f'  latency frame end -> features: median {1e3 * np.median(lat):.0f} ms, '
@@ -184,6 +209,7 @@ def run(channels: int, seconds: float, block: int = 1024) -> None:
     executor.shutdown()
     node.destroy_node()
     context.try_shutdown()
+    return total
 
 
 def main() -> None:
@@ -194,6 +220,7 @@ def main() -> None:
                         help='DAQ block sizes (samples per daq/frames message)')  # fmt: skip
     parser.add_argument('--profile', action='append', default=[], metavar='NODE',
                         help='run NODE under cProfile (figures then include its overhead)')  # fmt: skip
+    parser.add_argument('--repeat', type=int, default=1, help='runs per configuration')
     parser.add_argument('--composed', action='store_true',
                         help='run the monitors composed in one process (the monitors executable)')  # fmt: skip
     args = parser.parse_args()
@@ -202,7 +229,14 @@ def main() -> None:
     COMPOSED = args.composed
     for block in args.blocks:
         for channels in args.channels:
-            run(channels, args.seconds, block)
+            totals = []
+            for _ in range(args.repeat):
+                print(f'\ncalibration: {calibration():.0f} FFT+FIR per CPU s')
+                totals.append(run(channels, args.seconds, block))
+            if args.repeat > 1:
+                print(f'\n{channels} ch, blocks of {block}: monitors together, median of '
+                      f'{args.repeat}: {100 * float(np.median(totals)):.1f} % of a core '
+                      f'(runs: {", ".join(f"{100 * t:.1f}" for t in totals)})')  # fmt: skip
 
 
 if __name__ == '__main__':
