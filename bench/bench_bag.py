@@ -5,8 +5,9 @@ Run: ``.venv/bin/python bench/bench_bag.py``.
 - recorder: sim_rig (4 channels x 51.2 kHz + encoder at 500 Hz + truth) and the recorder as
   separate processes for 20 s; recorder CPU from /proc;
 - replay: bags of 60 s, 240 s and one hour (4 channels, written with rosbags from simulated blocks)
-  replayed by ``gerotor replay --model-seconds 0`` in a child process; wall time and the
-  child's peak RSS. Memory that does not grow with length means the bag is streamed.
+  replayed by ``gerotor replay --model-seconds 0 --jobs N`` (N = 1 and 2) in a child
+  process; wall time and the peak of the summed RSS of its processes (sampled every 0.2 s).
+  Memory that does not grow with length means the bag is streamed.
 """
 
 from __future__ import annotations
@@ -65,7 +66,28 @@ def write_bag(path: Path, seconds: float, blocks: list[np.ndarray], info_json: s
             writer.write(frames, stamp, store.serialize_cdr(msg, 'sensor_msgs/msg/PointCloud2'))
 
 
-def replay_bench(lengths: tuple[float, ...] = (60.0, 240.0)) -> None:
+def tree_rss_mib(root: int) -> float:
+    """Return the summed resident memory of process ``root`` and its descendants (MiB)."""
+    parents: dict[int, int] = {}
+    rss: dict[int, int] = {}
+    for stat in Path('/proc').glob('[0-9]*/stat'):
+        try:
+            fields = stat.read_text().rsplit(')', 1)[1].split()
+        except OSError:
+            continue
+        pid = int(stat.parent.name)
+        parents[pid], rss[pid] = int(fields[1]), int(fields[21])
+    tree, grew = {root}, True
+    while grew:
+        grew = False
+        for pid, ppid in parents.items():
+            if ppid in tree and pid not in tree:
+                tree.add(pid)
+                grew = True
+    return sum(rss.get(p, 0) for p in tree) * os.sysconf('SC_PAGE_SIZE') / 2**20
+
+
+def replay_bench(lengths: tuple[float, ...] = (60.0, 240.0), jobs: tuple[int, ...] = (2,)) -> None:
     rig = SimulatedRig(
         ModelParams.from_mapping(), SensorParams(), SpeedProfile(1000.0), NAMES, BLOCK, 0
     )
@@ -78,16 +100,24 @@ def replay_bench(lengths: tuple[float, ...] = (60.0, 240.0)) -> None:
         bag = tmp / f'bag_{int(seconds)}'
         write_bag(bag, seconds, blocks, info)
         size = sum(f.stat().st_size for f in bag.iterdir()) / 2**20
-        before = resource.getrusage(resource.RUSAGE_CHILDREN)
-        start = time.monotonic()
-        done = subprocess.run([str(BIN / 'gerotor'), 'replay', str(bag), '--out', str(tmp / 'rep'),
-                               '--model-seconds', '0'], capture_output=True, text=True)  # fmt: skip
-        wall = time.monotonic() - start
-        after = resource.getrusage(resource.RUSAGE_CHILDREN)
-        assert done.returncode == 0, done.stderr
-        cpu = (after.ru_utime + after.ru_stime) - (before.ru_utime + before.ru_stime)
-        print(f'replay {seconds:5.0f} s bag ({size:5.0f} MiB): {wall:5.1f} s wall, {seconds / wall:5.1f}x real time, '
-              f'{cpu:5.1f} CPU s, peak RSS {after.ru_maxrss / 1024:5.0f} MiB')  # fmt: skip
+        for n in jobs:
+            before = resource.getrusage(resource.RUSAGE_CHILDREN)
+            start = time.monotonic()
+            proc = subprocess.Popen([str(BIN / 'gerotor'), 'replay', str(bag), '--out', str(tmp / 'rep'),
+                                     '--model-seconds', '0', '--jobs', str(n)],
+                                    stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)  # fmt: skip
+            peak = 0.0
+            while proc.poll() is None:
+                peak = max(peak, tree_rss_mib(proc.pid))
+                time.sleep(0.2)
+            wall = time.monotonic() - start
+            err = proc.stderr.read().decode() if proc.stderr else ''
+            after = resource.getrusage(resource.RUSAGE_CHILDREN)
+            assert proc.returncode == 0, err
+            cpu = (after.ru_utime + after.ru_stime) - (before.ru_utime + before.ru_stime)
+            print(f'replay {seconds:5.0f} s bag ({size:5.0f} MiB), --jobs {n}: {wall:5.1f} s wall, '
+                  f'{seconds / wall:5.1f}x real time, {cpu:5.1f} CPU s, '
+                  f'peak RSS of all its processes {peak:5.0f} MiB')  # fmt: skip
         shutil.rmtree(bag)
     report = json.loads((tmp / 'rep' / 'report.json').read_text())
     print(
@@ -126,10 +156,12 @@ def main() -> None:
     parser.add_argument('--replay-seconds', type=float, nargs='*', default=[60.0, 240.0, 3600.0],
                         help='lengths of the replayed bags (3600 s writes a 2.8 GiB bag)')  # fmt: skip
     parser.add_argument('--no-recorder', action='store_true', help='skip the recorder bench')
+    parser.add_argument('--jobs', type=int, nargs='*', default=[1, 2],
+                        help='gerotor replay --jobs values to measure on each bag')  # fmt: skip
     args = parser.parse_args()
     if not args.no_recorder:
         recorder_bench()
-    replay_bench(tuple(args.replay_seconds))
+    replay_bench(tuple(args.replay_seconds), tuple(args.jobs))
 
 
 if __name__ == '__main__':

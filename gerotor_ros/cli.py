@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import json
+import os
 import sys
 import time
 from collections.abc import Sequence
@@ -145,7 +146,10 @@ def _cmd_replay(args: argparse.Namespace) -> int:
         )
 
     bag = Path(args.bag)
-    measured, contents = replay_bag(bag, progress)
+    if args.jobs < 1:
+        print(f'error: --jobs must be at least 1, got {args.jobs}', file=sys.stderr)
+        return 2
+    measured, contents = replay_bag(bag, progress, jobs=args.jobs)
     print(file=sys.stderr)
     op = operating_point(measured)
     model = None
@@ -235,6 +239,12 @@ def build_parser() -> argparse.ArgumentParser:
     replay = sub.add_parser('replay', help='replay a bag offline against the model: report')
     replay.add_argument('bag')
     replay.add_argument('--out', required=True, help='report directory')
+    replay.add_argument(
+        '--jobs',
+        type=int,
+        default=min(2, os.cpu_count() or 1),
+        help='processes analysing the channels (default: 2, or 1 on a single core)',
+    )
     replay.add_argument(
         '--model-seconds', type=float, default=4.0, help='simulated seconds (0 = no model)'
     )

@@ -135,3 +135,23 @@ def test_replay_batches_give_the_results_of_block_by_block_processing(tmp_path, 
         assert va == pytest.approx(vb, rel=1e-9, abs=1e-12, nan_ok=True)
     a, b = batched.channels['accel_x'], single.channels['accel_x']
     assert np.allclose(a.tsa['input'].tsa, b.tsa['input'].tsa, rtol=1e-9, atol=1e-12)
+
+
+def test_a_parallel_replay_gives_the_results_of_one_process(tmp_path):
+    # Three monitored channels (tsa defaults: accel_x, accel_y, mic) over two processes.
+    names, samples = synthetic_stream(3.0, 1300.0)
+    names = ['accel_x', 'accel_y', 'mic', 'tach']
+    samples = np.column_stack([samples[:, 0], 0.5 * samples[:, 0], 0.1 * samples[:, 0],
+                               samples[:, 1]]).astype('<f4')  # fmt: skip
+    write_bag(tmp_path / 'bag', names, samples, drop_blocks=(60,))
+    one, _ = replay_bag(tmp_path / 'bag', keep_frames=True)
+    two, contents = replay_bag(tmp_path / 'bag', keep_frames=True, jobs=2)
+    assert contents.problems == []
+    assert list(two.channels) == list(one.channels) == ['accel_x', 'accel_y', 'mic']
+    for name in one.channels:
+        assert two.channels[name].summary() == one.channels[name].summary()
+        assert np.array_equal(two.channels[name].power, one.channels[name].power)
+    assert two.speeds == one.speeds and two.alerts == one.alerts and two.gaps == one.gaps
+    key = lambda f: (f[1], f[0])  # noqa: E731
+    assert sorted(two.frames, key=key) == sorted(one.frames, key=key)
+    assert (two.blocks, two.duration_s) == (one.blocks, one.duration_s)

@@ -131,6 +131,17 @@ class PipelineResult:
     blocks: int
 
 
+def part_channels(channels: list[str], detector_channel: str, part: tuple[int, int]) -> list[str]:
+    """Return the channels that part ``k`` of ``n`` of a parallel replay analyses.
+
+    The detector's channel (whose frames drive the alarms and the speed profile) goes to
+    part 0; the others are dealt out in turn. Every channel is in exactly one part.
+    """
+    k, n = part
+    ordered = sorted(channels, key=lambda c: c != detector_channel)  # stable: others keep order
+    return [c for i, c in enumerate(ordered) if i % n == k]
+
+
 class Pipeline:
     """The live nodes' processing on a stream of blocks, without ROS.
 
@@ -139,7 +150,9 @@ class Pipeline:
     :class:`AlarmRule` per rule on the detector channel's frame features.
     """
 
-    def __init__(self, info: StreamInfo, keep_frames: bool = False) -> None:
+    def __init__(
+        self, info: StreamInfo, keep_frames: bool = False, part: tuple[int, int] = (0, 1)
+    ) -> None:
         self.info = info
         self.fs = info.sample_rate_hz
         # Every frame's features, kept only on request (tests compare them with the live
@@ -152,9 +165,12 @@ class Pipeline:
         self.channels: dict[str, ChannelSummary] = {}
         self.columns = {c.name: i for i, c in enumerate(info.channels)}
         units = {c.name: c.unit for c in info.channels}
-        for name in self.tsa_params['channels']:
-            if name in self.columns:
-                self.channels[name] = ChannelSummary(name, units[name])
+        for name in part_channels(
+            [n for n in self.tsa_params['channels'] if n in self.columns],
+            self.det_params['channel'],
+            part,
+        ):
+            self.channels[name] = ChannelSummary(name, units[name])
         self.speeds: list[tuple[float, float]] = []
         self.alerts: list[dict[str, Any]] = []
         self.open_alerts: dict[str, dict[str, Any]] = {}
@@ -361,17 +377,32 @@ def replay_bag(
     bag: Path,
     progress: Callable[[float, float], None] | None = None,
     keep_frames: bool = False,
+    jobs: int = 1,
 ) -> tuple[PipelineResult, BagContents]:
     """Run the live pipeline on a bag; return its result and what the bag held.
 
     ``keep_frames`` keeps every frame's features in ``result.frames`` (memory grows with
-    the bag); without it they are only summed into the channel summaries.
+    the bag); without it they are only summed into the channel summaries. ``jobs > 1``
+    analyses the channels in that many processes (each reads the bag and tracks the shaft
+    angle itself; the channels are independent given it): the same results, sooner.
 
     Raises
     ------
     BagError
         If the bag has no ``daq/info`` before its frames, or no frames at all.
     """
+    if jobs > 1:
+        return _replay_parallel(bag, progress, keep_frames, jobs)
+    return _replay_part(bag, progress, keep_frames, (0, 1))
+
+
+def _replay_part(
+    bag: Path,
+    progress: Callable[[float, float], None] | None,
+    keep_frames: bool,
+    part: tuple[int, int],
+) -> tuple[PipelineResult, BagContents]:
+    """Replay the channels of ``part`` (see :func:`part_channels`)."""
     store = typestore()
     contents = BagContents()
     feeder: SpectrumFeeder | None = None
@@ -404,7 +435,7 @@ def replay_bag(
                 info = StreamInfo.from_json(deserialize(msg, store).data)
             except SignalError as exc:
                 raise BagError(f'{bag}: daq/info is not usable: {exc}') from None
-            feeder = SpectrumFeeder(Pipeline(info, keep_frames))
+            feeder = SpectrumFeeder(Pipeline(info, keep_frames, part))
             for early_msg in held:
                 add_frame(early_msg, feeder)
             held.clear()
@@ -439,6 +470,36 @@ def replay_bag(
     if feeder.pipe.blocks == 0:
         raise BagError(f'{bag} has no {FRAMES} messages')
     return feeder.pipe.result(), contents
+
+
+def _replay_parallel(
+    bag: Path,
+    progress: Callable[[float, float], None] | None,
+    keep_frames: bool,
+    jobs: int,
+) -> tuple[PipelineResult, BagContents]:
+    """Replay part 0 here (with the progress) and parts 1.. in worker processes; merge."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    # spawn: a clean interpreter per worker (no state forked from the caller).
+    context = multiprocessing.get_context('spawn')
+    with ProcessPoolExecutor(jobs - 1, mp_context=context) as pool:
+        others = [
+            pool.submit(_replay_part, bag, None, keep_frames, (k, jobs)) for k in range(1, jobs)
+        ]
+        result, contents = _replay_part(bag, progress, keep_frames, (0, jobs))
+        parts = [f.result() for f in others]
+    order = result.info.channel_names
+    channels = dict(result.channels)
+    frames = list(result.frames)
+    for other, _ in parts:
+        channels.update(other.channels)
+        frames.extend(other.frames)
+    result.channels = {n: channels[n] for n in order if n in channels}
+    # Frames in stream order, channels in daq/info order within a frame start.
+    result.frames = sorted(frames, key=lambda f: (f[1], order.index(f[0])))
+    return result, contents
 
 
 def operating_point(result: PipelineResult) -> dict[str, Any]:
