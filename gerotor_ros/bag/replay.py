@@ -391,6 +391,8 @@ def replay_bag(
     BagError
         If the bag has no ``daq/info`` before its frames, or no frames at all.
     """
+    # No more processes than configured channels (a part without channels only reads).
+    jobs = min(jobs, max(1, len(node_values('tsa')['channels'])))
     if jobs > 1:
         return _replay_parallel(bag, progress, keep_frames, jobs)
     return _replay_part(bag, progress, keep_frames, (0, 1))
