@@ -46,7 +46,7 @@ class BandRmsNode(GerotorNode):
         # (one FFT call per frame for all columns instead of one per channel).
         self.groups: list[tuple[BandRmsTracker, list[str], list[int]]] = []
         self.publishers_: dict[str, Any] = {}
-        self.units: dict[str, str] = {}
+        self.names: dict[str, list[str]] = {}  # JointState names per channel, fixed per stream
         self.frames_published = 0
         self.input = StreamInput(self, self._on_info, self._on_block, self._on_gap)
 
@@ -80,7 +80,7 @@ class BandRmsNode(GerotorNode):
             self.groups.append((tracker, [c.name for _, c in members], [i for i, _ in members]))
             for _, channel in members:
                 analysed.append(channel.name)
-                self.units[channel.name] = channel.unit
+                self.names[channel.name] = value_names(self.bands, channel.unit, weighted)
                 if channel.name not in self.publishers_:
                     self.publishers_[channel.name] = self.create_publisher(
                         JointState, f'band_rms/{channel.name}', qos.STREAM
@@ -104,13 +104,13 @@ class BandRmsNode(GerotorNode):
                 continue
             for levels in results:
                 for k, name in enumerate(names):
-                    self._publish(name, levels, k, tracker.a_weighted)
+                    self._publish(name, levels, k)
 
-    def _publish(self, channel: str, levels: BandLevels, column: int, weighted: bool) -> None:
+    def _publish(self, channel: str, levels: BandLevels, column: int) -> None:
         msg = JointState()
         msg.header.stamp = ns_to_stamp(self.input.index_to_ns(levels.start_index))
         msg.header.frame_id = channel
-        msg.name = value_names(self.bands, self.units[channel], weighted)
+        msg.name = self.names[channel]
         msg.position = [float(v[column]) for v in levels.values.values()]
         self.publishers_[channel].publish(msg)
         self.frames_published += 1

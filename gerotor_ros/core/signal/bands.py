@@ -48,6 +48,25 @@ def window_function(name: str, n: int) -> NDArray[np.float64]:
     return w
 
 
+@functools.lru_cache(maxsize=32)
+def _power_scale(window: str, n: int) -> NDArray[np.float64]:
+    """Return the per-bin factor from |rfft(w x)|^2 to Parseval-normalised power (read-only).
+
+    One-sided: every bin but DC (and Nyquist for even n) stands for two; divided by
+    n * sum(w^2). The sum is a plain one, not np.dot: a BLAS call of this size wakes
+    OpenBLAS's worker threads, whose spinning doubled the chain's CPU when numpy was
+    imported before gerotor_ros.
+    """
+    w = window_function(window, n)
+    scale = np.full(n // 2 + 1, 2.0)
+    scale[0] = 1.0
+    if n % 2 == 0:
+        scale[-1] = 1.0
+    scale /= n * float(np.sum(w * w))
+    scale.setflags(write=False)
+    return scale
+
+
 def power_spectrum(
     x: NDArray[np.floating], fs: float, window: str = 'hann'
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -87,12 +106,7 @@ def power_spectrum(
     wx = x * (w if x.ndim == 1 else w[:, None])
     spectrum = np.fft.rfft(wx, axis=0)
     power = np.abs(spectrum) ** 2
-    # One-sided: every bin but DC (and Nyquist for even n) stands for two.
-    scale = np.full(power.shape[0], 2.0)
-    scale[0] = 1.0
-    if n % 2 == 0:
-        scale[-1] = 1.0
-    scale /= n * float(np.sum(w * w))
+    scale = _power_scale(window, n)
     power *= scale if x.ndim == 1 else scale[:, None]
     return np.asarray(np.fft.rfftfreq(n, 1.0 / fs), dtype=np.float64), power
 
@@ -122,14 +136,7 @@ def hann_power_from_rfft(spectrum: NDArray[np.complex128], n: int) -> NDArray[np
     above[-1] = np.conj(spec[-2] if n % 2 == 0 else spec[-1]) if m > 1 else spec[0]
     windowed = 0.5 * spec - 0.25 * (below + above)
     power = windowed.real**2 + windowed.imag**2
-    scale = np.full(m, 2.0)
-    scale[0] = 1.0
-    if n % 2 == 0:
-        scale[-1] = 1.0
-    w = window_function('hann', n)
-    # A plain sum, not np.dot: a BLAS call of this size wakes OpenBLAS's worker threads,
-    # whose spinning doubled the chain's CPU when numpy was imported before gerotor_ros.
-    power *= scale / (n * float(np.sum(w * w)))
+    power *= _power_scale('hann', n)
     return power
 
 
