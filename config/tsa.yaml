@@ -14,7 +14,6 @@
     tsa_mode: block
     min_speed_rpm: 600.0
     frame_s: 0.32
-    band_split_hz: 3000.0
-    band_high_hz: 10000.0
+    mesh_high_hz: 10000.0
     sidebands: 0
     publish_waveforms: true

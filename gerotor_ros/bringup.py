@@ -49,8 +49,9 @@ class RigStatus:
                            if k in ('gerotor/cavitation', 'gerotor/backlash_impact'))  # fmt: skip
         return (
             f't {self.simulated_s:6.1f} s | {self.speed_rpm:6.0f} rpm | '
-            f'accel_x rms {lv.get("rms", math.nan):7.1f} '
-            f'rms1 {lv.get("rms1", math.nan):7.1f} rms2 {lv.get("rms2", math.nan):7.1f} m/s^2 | '
+            f'accel_x rms {lv.get("rms_overall_m_s2", math.nan):7.1f} '
+            f'rms1 {lv.get("rms1_m_s2", math.nan):7.1f} '
+            f'rms2 {lv.get("rms2_m_s2", math.nan):7.1f} m/s^2 | '
             f'{self.dba:5.1f} dBA | {states}'
         )
 
@@ -207,12 +208,16 @@ def run_up(
             for s in msg.status:
                 level = level_name(s.level)
                 status.alerts.append(Alert(s.name, level, s.message, time.monotonic() - start))
-                print(f'\nALERT {s.name}: {level} - {s.message}', file=stream, flush=True)
+                # The detector's own status on alerts is news about the stream (its end).
+                kind = 'NOTE' if s.name == 'gerotor/detector' else 'ALERT'
+                print(f'\n{kind} {s.name}: {level} - {s.message}', file=stream, flush=True)
 
         def on_monitor(msg: Any) -> None:
             values = dict(zip(msg.name, msg.position))
             status.speed_rpm = values.get('speed_rpm', math.nan)
-            status.levels = values
+
+        def on_levels(msg: Any) -> None:
+            status.levels = dict(zip(msg.name, msg.position))
 
         def on_mic(msg: Any) -> None:
             values = dict(zip(msg.name, msg.position))
@@ -221,6 +226,7 @@ def run_up(
         node.create_subscription(DiagnosticArray, '/diagnostics', on_diag, qos.EVENTS)
         node.create_subscription(DiagnosticArray, '/gerotor/alerts', on_alerts, qos.EVENTS)
         node.create_subscription(JointState, '/gerotor/monitor/accel_x', on_monitor, qos.STREAM)
+        node.create_subscription(JointState, '/gerotor/band_rms/accel_x', on_levels, qos.STREAM)
         node.create_subscription(JointState, '/gerotor/band_rms/mic', on_mic, qos.STREAM)
         last_print = 0.0
         while True:

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import importlib
 import json
 import os
 import sys
@@ -15,7 +14,8 @@ from typing import Any
 import yaml
 
 from gerotor_ros.core.errors import GerotorError
-from gerotor_ros.core.params import ParamSet, load_params_file
+from gerotor_ros.core.params import load_params_file
+from gerotor_ros.specs import node_specs
 
 NODE_MODULES = {
     'band_rms': 'gerotor_ros.nodes.band_rms',
@@ -27,15 +27,7 @@ NODE_MODULES = {
     'tsa': 'gerotor_ros.nodes.tsa',
     'sim_rig': 'gerotor_ros.nodes.sim_rig',
 }
-"""Executable name to module; every module defines ``SPECS`` (its ParamSet)."""
-
-
-def node_specs(node: str) -> ParamSet:
-    """Return the ParamSet of ``node`` without importing ROS where the node does not need it."""
-    if node not in NODE_MODULES:
-        raise GerotorError(f'unknown node {node!r}; known: {", ".join(NODE_MODULES)}')
-    specs: ParamSet = importlib.import_module(NODE_MODULES[node]).SPECS
-    return specs
+"""Executable name to module; every module's ``SPECS`` is its entry of ``NODE_SPECS``."""
 
 
 def _cmd_params(args: argparse.Namespace) -> int:
@@ -131,8 +123,10 @@ def _cmd_bag_info(args: argparse.Namespace) -> int:
 
 
 def _cmd_replay(args: argparse.Namespace) -> int:
-    from gerotor_ros.bag.replay import operating_point, replay_bag, simulate
+    from gerotor_ros.bag.model_compare import operating_point, simulate
+    from gerotor_ros.bag.replay import replay_bag
     from gerotor_ros.bag.report import build_report, write_report
+    from gerotor_ros.specs import MonitoringParams
 
     start = time.monotonic()
 
@@ -149,7 +143,12 @@ def _cmd_replay(args: argparse.Namespace) -> int:
     if args.jobs < 1:
         print(f'error: --jobs must be at least 1, got {args.jobs}', file=sys.stderr)
         return 2
-    measured, contents = replay_bag(bag, progress, jobs=args.jobs)
+    params = MonitoringParams.from_files(args.params_file or [])
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        print(f'gerotor: error: --out {out} exists and is not a directory', file=sys.stderr)
+        return 2
+    measured, contents = replay_bag(bag, progress, jobs=args.jobs, params=params)
     print(file=sys.stderr)
     op = operating_point(measured)
     model = None
@@ -158,10 +157,10 @@ def _cmd_replay(args: argparse.Namespace) -> int:
             f'model at {op["input_speed_rpm"]:.0f} rpm for {args.model_seconds:g} s...',
             file=sys.stderr,
         )
-        model = simulate(measured.info, op['input_speed_rpm'], args.model_seconds)
+        model = simulate(measured.info, op['input_speed_rpm'], args.model_seconds, params)
     document = build_report(bag, measured, contents, op, model, args.model_seconds)
-    page = write_report(document, measured, model, Path(args.out))
-    for problem in contents.problems:
+    page = write_report(document, measured, model, out)
+    for problem in document['problems']:
         print(f'warning: {problem}', file=sys.stderr)
     print(f'report: {page} (+ report.json, spectra.png, tsa.png, timeline.png)')
     return 0
@@ -247,6 +246,13 @@ def build_parser() -> argparse.ArgumentParser:
     )
     replay.add_argument(
         '--model-seconds', type=float, default=4.0, help='simulated seconds (0 = no model)'
+    )
+    replay.add_argument(
+        '--params-file',
+        action='append',
+        metavar='YAML',
+        help='ROS 2 parameter file of the monitors (/**/tsa:, /**/band_rms:, /**/detector:); '
+        'repeatable, later files win, as for the nodes',
     )
     replay.set_defaults(func=_cmd_replay)
     return parser

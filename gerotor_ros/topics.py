@@ -17,14 +17,6 @@ STANDARD_TOPICS = {
 LATCHED_TOPICS = ('/gerotor/daq/info',)
 """Topics published transient-local (the CameraInfo pattern)."""
 
-BLOCKS_HELD_BEFORE_INFO = 256
-"""Frames a consumer holds while waiting for the first ``daq/info`` (~5 s at 1024 / 51.2 kHz).
-
-The latched ``daq/info`` can reach a new subscriber a little after the first frames of a
-running source (live) or be logged after them (a bag); both the live nodes and the replay
-hold that many early frames and analyse them once the description arrives.
-"""
-
 
 def channel_topics(channels: list[str]) -> dict[str, str]:
     """Return the per-channel feature topics our nodes publish for DAQ ``channels``, with types.

@@ -13,7 +13,8 @@ from conftest import BIN
 
 from gerotor_ros.bag.errors import BagError
 from gerotor_ros.bag.info import bag_info
-from gerotor_ros.bag.replay import operating_point, replay_bag
+from gerotor_ros.bag.model_compare import operating_point
+from gerotor_ros.bag.replay import replay_bag
 
 
 def _gerotor(*args, cwd):
@@ -87,7 +88,8 @@ def test_a_gap_is_found_and_the_replay_restarts_after_it(tmp_path):
     assert result.gaps[0]['missing_s'] == pytest.approx(2 * 1024 / 51200)
     assert operating_point(result)['input_speed_rpm'] == pytest.approx(1000.0, rel=1e-3)
     # Frames after the gap are analysed again.
-    assert max(start for _, start, _ in result.frames) > 102 * 1024
+    t0 = 1_700_000_000 * 10**9
+    assert max(stamp for _, stamp, _ in result.frames) > t0 + 102 * 1024 / 51200 * 1e9
 
 
 def test_a_truncated_bag_gives_partial_results_and_says_so(tmp_path):
@@ -120,19 +122,23 @@ def test_not_a_bag_is_a_clear_error(tmp_path):
 
 
 def test_replay_batches_give_the_results_of_block_by_block_processing(tmp_path, monkeypatch):
-    import gerotor_ros.bag.replay as replay
+    import gerotor_ros.core.monitoring.pipeline as pipeline
 
     names, samples = synthetic_stream(4.0, 1100.0)
     write_bag(tmp_path / 'bag', names, samples, drop_blocks=(100,))  # with a gap
     batched, _ = replay_bag(tmp_path / 'bag', keep_frames=True)
-    monkeypatch.setattr(replay, 'BATCH_SAMPLES', 1)  # every bag block on its own
+    monkeypatch.setattr(pipeline, 'BATCH_SAMPLES', 1)  # every bag block on its own
     single, _ = replay_bag(tmp_path / 'bag', keep_frames=True)
     assert batched.blocks == single.blocks == samples.shape[0] // 1024 - 1
     assert batched.gaps == single.gaps and len(batched.gaps) == 1
     assert len(batched.frames) == len(single.frames) > 0
-    for (ch_a, start_a, va), (ch_b, start_b, vb) in zip(batched.frames, single.frames):
-        assert (ch_a, start_a) == (ch_b, start_b)
-        assert va == pytest.approx(vb, rel=1e-9, abs=1e-12, nan_ok=True)
+    assert len(batched.band_frames) == len(single.band_frames) > 0
+    for kept in ('frames', 'band_frames'):
+        for (ch_a, start_a, va), (ch_b, start_b, vb) in zip(
+            getattr(batched, kept), getattr(single, kept)
+        ):
+            assert (ch_a, start_a) == (ch_b, start_b)
+            assert va == pytest.approx(vb, rel=1e-9, abs=1e-12, nan_ok=True)
     a, b = batched.channels['accel_x'], single.channels['accel_x']
     assert np.allclose(a.tsa['input'].tsa, b.tsa['input'].tsa, rtol=1e-9, atol=1e-12)
 

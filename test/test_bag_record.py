@@ -77,21 +77,17 @@ def test_a_recorded_run_holds_every_message_reads_without_project_code_and_repla
     assert bag_info(bag)['gaps'] == []
     result, contents = replay_bag(bag, keep_frames=True)
     assert contents.problems == []
-    replay = {start: values for channel, start, values in result.frames if channel == 'accel_x'}
+    replay = {stamp: values for channel, stamp, values in result.frames if channel == 'accel_x'}
     live = []
-    t0 = None
-    for msg in read_messages(bag, topics=['/gerotor/daq/frames', '/gerotor/monitor/accel_x']):
+    for msg in read_messages(bag, topics=['/gerotor/monitor/accel_x']):
         m = deserialize(msg)
         stamp = m.header.stamp.sec * 10**9 + m.header.stamp.nanosec
-        if msg.topic.endswith('frames'):
-            t0 = stamp if t0 is None else t0
-        else:
-            live.append((round((stamp - t0) * FS * 1e-9), dict(zip(m.name, m.position))))
+        live.append((stamp, dict(zip(m.name, m.position))))
     assert len(live) >= 7
-    for start, values in live:
-        assert start in replay
+    for stamp, values in live:
+        assert stamp in replay
         for key, value in values.items():
-            assert replay[start][key] == pytest.approx(value, rel=1e-9, abs=1e-12), key
+            assert replay[stamp][key] == pytest.approx(value, rel=1e-9, abs=1e-12), key
 
 
 def test_sqlite3_storage_works_too(launch, ros_client, tmp_path):

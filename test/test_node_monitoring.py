@@ -34,9 +34,13 @@ class Watcher:
             self.frames += 1
 
         node = client.node
-        node.create_subscription(
-            DiagnosticArray, '/gerotor/alerts', lambda m: self.alerts.extend(m.status), qos.EVENTS
-        )
+        self.alert_stamps: list[int] = []
+
+        def on_alerts(msg):
+            self.alerts.extend(msg.status)
+            self.alert_stamps.append(stamp_to_ns(msg.header.stamp))
+
+        node.create_subscription(DiagnosticArray, '/gerotor/alerts', on_alerts, qos.EVENTS)
         node.create_subscription(
             DiagnosticArray,
             '/diagnostics',
@@ -143,24 +147,34 @@ def test_cavitation_alert_rises_within_3_s_of_onset_and_never_before(launch, ros
     assert 'ERROR' in [level for level, _ in cavitation]
 
 
-def test_backlash_impacts_raise_their_alert_and_cavitation_stays_ok_then_stale(launch, ros_client):
+def test_backlash_impacts_raise_their_alert_and_the_end_of_the_stream_is_no_alarm(
+    launch, ros_client
+):
     watcher, procs = _run_scenario(launch, ros_client, 'backlash_impacts', 4.0, settle_s=1.0)
     backlash = watcher.changes('gerotor/backlash_impact')
     assert any(level in ('WARN', 'ERROR') for level, _ in backlash), backlash
-    assert all(level in ('OK', 'STALE') for level, _ in watcher.changes('gerotor/cavitation'))
-    assert watcher.latest('gerotor/cavitation') in ('OK', 'STALE')
+    assert all(level == 'OK' for level, _ in watcher.changes('gerotor/cavitation'))
     # TSA of the input shaft: 16 revolutions at 700 rpm, 1024 samples per revolution.
     assert watcher.tsa, 'no TSA record'
     values = dict(zip(watcher.tsa[0].name, watcher.tsa[0].position))
     assert values['n_averages'] == 16
     assert values['speed_rpm'] == pytest.approx(700.0, rel=1e-3)
     assert watcher.waveforms[0].width == 1024
-    # The source has stopped: within about a second every detector status turns STALE.
+    # The source has stopped and left the graph: the end of the stream is said once on
+    # alerts by the detector, not as STALE alarms or sensor faults.
     assert ros_client.spin_until(
-        lambda: watcher.latest('gerotor/backlash_impact') == 'STALE', timeout=5.0
+        lambda: any(s.name == 'gerotor/detector' for s in watcher.alerts), timeout=5.0
     )
-    assert watcher.latest('gerotor/sensor/accel_x') == 'STALE'
-    assert watcher.latest('gerotor/detector') == 'STALE'
+    ros_client.spin_for(1.5)
+    ends = [s for s in watcher.alerts if s.name == 'gerotor/detector']
+    assert len(ends) == 1 and ends[0].message == 'end of stream'
+    assert ends[0].level == b'\x00'  # OK
+    assert not [s for s in watcher.alerts if s.level == b'\x03'], 'STALE alert at the end'
+    assert ends[0].name and watcher.alert_stamps and min(watcher.alert_stamps) > 0
+    latest = watcher.latest('gerotor/sensor/accel_x')
+    assert latest == 'STALE'  # on /diagnostics: no data, and why
+    ended = [s for s in watcher.diagnostics if s.name == 'gerotor/sensor/accel_x'][-1]
+    assert ended.message == 'end of stream'
     for p in procs:
         p.assert_alive()
 

@@ -7,8 +7,15 @@ from pathlib import Path
 from typing import Any
 
 from gerotor_ros.bag.errors import BagError
-from gerotor_ros.bag.store import BagContents, bag_parts, deserialize, read_messages, typestore
-from gerotor_ros.core.errors import SignalError
+from gerotor_ros.bag.store import (
+    BagContents,
+    bag_parts,
+    deserialize,
+    frames_stamp_and_width,
+    read_messages,
+    typestore,
+)
+from gerotor_ros.core.monitoring.sequencer import BlockSequencer, Gap, Rejected
 from gerotor_ros.core.stream import StreamInfo
 from gerotor_ros.topics import FRAMES_TOPIC as FRAMES
 from gerotor_ros.topics import INFO_TOPIC as INFO
@@ -18,37 +25,42 @@ def bag_info(path: Path) -> dict[str, Any]:
     """Return a summary of the bag at ``path`` (streams it once)."""
     store = typestore()
     contents = BagContents()
+    # The nodes' sequencer, fed stamps and lengths only: the same gaps as the replay.
+    sequencer = BlockSequencer()
     info: StreamInfo | None = None
     gaps: list[dict[str, float]] = []
-    expected: int | None = None
     first: int | None = None
     frames = 0
     for msg in read_messages(path, contents=contents):
-        if msg.topic == INFO and info is None:
+        if msg.topic == INFO:
             try:
-                info = StreamInfo.from_json(deserialize(msg, store).data)
-            except (SignalError, BagError) as exc:
+                text = deserialize(msg, store).data
+            except BagError as exc:
                 contents.problems.append(f'daq/info unusable: {exc}')
+                continue
+            for event in sequencer.add_info_json(text):
+                if isinstance(event, Rejected):
+                    contents.problems.append(event.reason)
+            info = info or sequencer.info
         elif msg.topic == FRAMES:
             try:
-                m = deserialize(msg, store)
+                stamp, width = frames_stamp_and_width(msg.data)
             except BagError as exc:
                 contents.problems.append(str(exc))
                 continue
             frames += 1
-            stamp = int(m.header.stamp.sec) * 10**9 + int(m.header.stamp.nanosec)
             first = stamp if first is None else first
-            if info is not None:
-                block_ns = m.width / info.sample_rate_hz * 1e9
-                if expected is not None and stamp - expected > 0.5 * block_ns:
+            current = sequencer.info
+            for event in sequencer.place(stamp, width):
+                if isinstance(event, Gap) and current is not None:
+                    at = sequencer.index_to_ns(event.index)
                     gaps.append(
                         {
-                            'at_s': (expected - first) * 1e-9,
-                            'missing_s': (stamp - expected) * 1e-9,
-                            'missing_blocks': round((stamp - expected) / block_ns),
+                            'at_s': (at - first) * 1e-9,
+                            'missing_s': event.missing / current.sample_rate_hz,
+                            'missing_blocks': max(1, round(event.missing / width)),
                         }
                     )
-                expected = stamp + round(block_ns)
     if not contents.topics:
         contents.problems.append('the bag holds no messages')
     return {

@@ -11,8 +11,8 @@ from typing import Any
 
 import numpy as np
 
-from gerotor_ros.bag.replay import PipelineResult
 from gerotor_ros.bag.store import BagContents
+from gerotor_ros.core.monitoring.pipeline import PipelineResult
 
 SCHEMA_VERSION = 1
 COMPARED = ('rms_overall', 'rms0', 'rms1', 'rms2', 'mesh_h1', 'mesh_h2', 'mesh_h3', 'dba')
@@ -73,7 +73,7 @@ def build_report(bag: Path, measured: PipelineResult, contents: BagContents, op:
         'comparison': comparison,
         'alerts': measured.alerts,
         'gaps': measured.gaps,
-        'problems': contents.problems,
+        'problems': contents.problems + measured.problems,
     }
     return _clean(document)  # type: ignore[no-any-return]
 

@@ -7,6 +7,7 @@ its MCAP file up to the last complete record, with a warning.
 
 from __future__ import annotations
 
+import struct
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -346,6 +347,26 @@ def topic_types(path: Path) -> dict[str, str]:
         except ReaderError:
             continue
     return types
+
+
+def frames_stamp_and_width(data: bytes | memoryview) -> tuple[int, int]:
+    """Return header stamp (ns) and width (samples) of a CDR ``PointCloud2``, undecoded.
+
+    Layout after the 4-byte encapsulation: stamp (int32 sec, uint32 nanosec), frame_id
+    (uint32 length incl. NUL, characters), padding to 4, height, width (uint32).
+
+    Raises
+    ------
+    BagError
+        If the bytes are too short for that layout.
+    """
+    try:
+        sec, nanosec, length = struct.unpack_from('<iII', data, 4)
+        offset = 4 + ((12 + length + 3) & ~3)
+        _height, width = struct.unpack_from('<II', data, offset)
+    except struct.error as exc:
+        raise BagError(f'daq/frames message of {len(data)} bytes is truncated: {exc}') from None
+    return sec * 1_000_000_000 + nanosec, int(width)
 
 
 def deserialize(msg: RawMessage, store: Any | None = None) -> Any:

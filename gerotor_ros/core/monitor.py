@@ -17,7 +17,7 @@ from numpy.typing import NDArray
 from gerotor_ros.core.errors import SignalError
 from gerotor_ros.core.monitor_config import MonitorConfig
 from gerotor_ros.core.signal import indicators as ind
-from gerotor_ros.core.signal.bands import band_rms_from_power, hann_power_from_rfft
+from gerotor_ros.core.signal.bands import hann_power_from_rfft
 from gerotor_ros.core.signal.order import (
     AngleClock,
     FilteredSamples,
@@ -95,7 +95,7 @@ class AngleSource:
 
 @dataclass
 class FrameFeatures:
-    """Band levels and envelope indicator of one analysis frame of one channel."""
+    """Order-domain levels, shape and envelope indicators of one analysis frame of one channel."""
 
     start_index: int
     speed_rpm: float
@@ -189,22 +189,21 @@ class ChannelMonitor:
 
     def _frame_features(self, start: int, data: FloatArray, speed: float) -> FrameFeatures:
         c = self.config
-        # One FFT per frame serves the Hann band levels and the envelope.
+        # One FFT per frame serves the mesh-harmonic level and the envelope.
         spectrum = np.fft.rfft(data)
         power = hann_power_from_rfft(spectrum, data.size)
         freqs = self._frame_freqs  # every frame has frame_length samples
-        high = min(c.band_high_hz, self.fs / 2)
-        values = {
-            'rms': float(band_rms_from_power(freqs, power, c.band_low_hz, high)),
-            'rms1': float(band_rms_from_power(freqs, power, c.band_low_hz, c.band_split_hz)),
-            'rms2': float(band_rms_from_power(freqs, power, c.band_split_hz, high)),
-        }
-        values['kurtosis'], values['crest_factor'] = ind.kurtosis_and_crest_factor(data)
+        # Band levels (rms, rms1, rms2) are band_rms's: one owner per published value.
+        values: dict[str, float] = {}
+        try:
+            values['kurtosis'], values['crest_factor'] = ind.kurtosis_and_crest_factor(data)
+        except SignalError:
+            pass  # a flat frame (dead sensor) has no shape: the sensor check reports it
         if math.isfinite(speed) and speed > 0:
             f_m = c.mesh_frequency_hz(speed)
             f_p = c.pump_frequency_hz(speed)
             values['rms0'] = mesh_harmonic_rms(
-                freqs, power, f_m, (c.sidebands + 0.5) * f_p, min(c.band_high_hz, self.fs / 2)
+                freqs, power, f_m, (c.sidebands + 0.5) * f_p, min(c.mesh_high_hz, self.fs / 2)
             )
             amps = harmonic_amplitudes(data, self.fs, f_m, 3)
             values['mesh_h1'], values['mesh_h2'], values['mesh_h3'] = (float(a) for a in amps)

@@ -29,9 +29,9 @@ class MonitorConfig:
     min_speed_rpm : float
         Lowest input speed the anti-alias filters are designed for.
     frame_s : float
-        Length of the band/envelope analysis frames (s), frames do not overlap.
-    band_split_hz, band_low_hz, band_high_hz : float
-        rms1 = [low, split), rms2 = [split, high) (Hz).
+        Length of the order/envelope analysis frames (s), frames do not overlap.
+    mesh_high_hz : float
+        Highest frequency of the mesh harmonics summed into rms0 (Hz).
     sidebands : int
         Pump-frequency sidebands each side of a mesh harmonic counted in rms0.
     envelope_band_hz : tuple of float
@@ -45,9 +45,7 @@ class MonitorConfig:
     tsa_mode: str = 'block'
     min_speed_rpm: float = 600.0
     frame_s: float = 0.32
-    band_split_hz: float = 3000.0
-    band_low_hz: float = 10.0
-    band_high_hz: float = 10000.0
+    mesh_high_hz: float = 10000.0
     sidebands: int = 0
     envelope_band_hz: tuple[float, float] = (3000.0, 8000.0)
 

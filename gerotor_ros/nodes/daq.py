@@ -19,7 +19,6 @@ from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import String
 
 from gerotor_ros.core.errors import ParameterError
-from gerotor_ros.core.params import ParamSet, ParamSpec
 from gerotor_ros.core.sources import (
     FileSource,
     NidaqmxSource,
@@ -30,21 +29,9 @@ from gerotor_ros.core.sources import (
 from gerotor_ros.ros import qos
 from gerotor_ros.ros.frames import frames_message, info_message
 from gerotor_ros.ros.node import GerotorNode, NodeFinishedError, run_node
+from gerotor_ros.specs import DAQ_SPECS
 
-SPECS = ParamSet(
-    [
-        ParamSpec('backend', 'file', '', 'Where the samples come from', choices=('file', 'nidaqmx', 'sounddevice')),
-        ParamSpec('channel_map', ['accel_x:m/s^2:0:1.0', 'tach:V:1:1.0'], '', 'name:unit:source[:scale[:sensitivity_mv]] per channel (README, "daq")'),
-        ParamSpec('file', 'recording.wav', '', 'Recording for the file back end (.wav, .flac, .tdms, .csv)'),
-        ParamSpec('sample_rate_hz', 51200.0, 'Hz', 'Sample rate (hardware; files without their own rate); 0 = from the file', 0.0, 1e7),
-        ParamSpec('block_size', 1024, 'samples', 'Samples per daq/frames message', 16, 65536),
-        ParamSpec('rate_factor', 1.0, '', 'File back end: speed relative to real time', 0.01, 1000.0),
-        ParamSpec('loop', False, '', 'File back end: start again at the end (stamps keep counting)'),
-        ParamSpec('device', '', '', 'Sound card name (sounddevice); empty = default'),
-        ParamSpec('frame_id', 'pump_housing', '', 'header.frame_id of the frames'),
-        ParamSpec('wait_for_subscribers', 0, '', 'File back end: start only when daq/frames has this many subscribers (at most 30 s)', 0, 1000),
-    ]
-)  # fmt: skip
+SPECS = DAQ_SPECS
 
 
 class DaqNode(GerotorNode):
@@ -62,7 +49,7 @@ class DaqNode(GerotorNode):
             raise ParameterError(str(exc)) from None
         self.info = self.source.info
         self.fs = self.info.sample_rate_hz
-        self.frames_pub = self.create_publisher(PointCloud2, 'daq/frames', qos.STREAM)
+        self.frames_pub = self.create_publisher(PointCloud2, 'daq/frames', qos.FRAMES)
         self.info_pub = self.create_publisher(String, 'daq/info', qos.LATCHED)
         self.info_pub.publish(info_message(self.info))
         self.names = [c.name for c in self.channels]

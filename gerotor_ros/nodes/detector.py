@@ -8,122 +8,106 @@ status on ``/diagnostics`` about once a second. Services ``~/acknowledge`` and
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
-import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from numpy.typing import NDArray
 from rclpy.time import Time
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
-from gerotor_ros.core.detect import (
-    AlarmRule,
-    Level,
-    SensorCheck,
-    Transition,
-    block_sensor_stats,
-)
+from gerotor_ros.core.detect import Level, Transition
+from gerotor_ros.core.monitoring.processors import AlarmProcessor, SensorChange
+from gerotor_ros.core.monitoring.sequencer import Block
 from gerotor_ros.core.stream import StreamInfo
 from gerotor_ros.ros import qos
 from gerotor_ros.ros.frames import stamp_to_ns
 from gerotor_ros.ros.node import GerotorNode, run_node
 from gerotor_ros.ros.stream_input import StreamInput
-from gerotor_ros.specs import DETECTOR_SPECS, RULES, rule_config
+from gerotor_ros.specs import DETECTOR_SPECS
 
 SPECS = DETECTOR_SPECS
 
 
 class DetectorNode(GerotorNode):
-    """Adapter: features -> :class:`AlarmRule` per rule; frames -> :class:`SensorCheck`."""
+    """Adapter: features and blocks -> :class:`AlarmProcessor` -> alerts and statuses.
+
+    Data states: *waiting* (no block yet), *live*, *stale* (no block for ``stale_after_s``
+    while the source is still on the graph: something broke, statuses go STALE and
+    ``alerts`` says so once) and *ended* (the ``daq/frames`` publishers left: a normal end
+    of the stream, said once on ``alerts`` as ``gerotor/detector``, not as sensor faults).
+    """
 
     SPECS = DETECTOR_SPECS
 
     def __init__(self) -> None:
         super().__init__('detector')
         p = self.params
-        self.rules = {r: AlarmRule(rule_config(r, p)) for r in RULES}
-        self.sensors: dict[str, SensorCheck] = {}
-        self.sensor_level: dict[str, Level] = {}
+        self.alarms = AlarmProcessor(p)
         self.alerts_pub = self.create_publisher(DiagnosticArray, 'alerts', qos.EVENTS)
         self.create_subscription(
             JointState, f'monitor/{p["channel"]}', self._on_features, qos.STREAM
         )
-        self.input = StreamInput(self, self._on_info, self._on_block, lambda n: None)
+        self.input = StreamInput(self, self._on_segment, self._on_block, lambda gap: None)
         self.last_frames: Time | None = None
         self.last_features: Time | None = None
-        self.speed = math.nan
-        self._was_stale = False  # alerts carries the change to STALE once
+        self._state = 'waiting'
         self.create_service(Trigger, '~/acknowledge', self._acknowledge)
         self.create_service(Trigger, '~/relearn_baseline', self._relearn)
 
-    def _on_info(self, info: StreamInfo) -> None:
-        p = self.params
-        self.sensors = {
-            c.name: SensorCheck(
-                c.name, p['flat_threshold'], p['clip_level'], blocks_to_fault=p['fault_blocks']
-            )
-            for c in info.channels
-            if c.name != 'tach'
-        }
-        self.sensor_level = {n: Level.OK for n in self.sensors}
-        self.columns = {c.name: i for i, c in enumerate(info.channels)}
+    def _on_segment(self, info: StreamInfo) -> None:
+        self.alarms.set_stream(info)
+        for problem in self.alarms.problems:
+            self.report_error(problem, 'configuration')
 
-    def _on_block(self, index: int, block: NDArray[np.float32]) -> None:
+    def _on_block(self, block: Block) -> None:
         self.last_frames = self.get_clock().now()
-        # All channels in two array operations (the clip level is one parameter for all).
-        ptp, clipped = block_sensor_stats(block, self.params['clip_level'])
-        for name, check in self.sensors.items():
-            column = self.columns[name]
-            level = check.update_stats(float(ptp[column]), float(clipped[column]))
-            if level != self.sensor_level[name]:
-                self.sensor_level[name] = level
-                self._announce([self._sensor_status(name)])
+        if self._state != 'live':
+            self._state = 'live'
+        changes = self.alarms.add_block(block.data)
+        if changes:
+            self._announce([self._sensor_status(c.channel, c) for c in changes])
 
     def _on_features(self, msg: JointState) -> None:
         self.last_features = self.get_clock().now()
         values = dict(zip(msg.name, msg.position))
-        t = stamp_to_ns(msg.header.stamp) * 1e-9
-        self.speed = values.get('speed_rpm', math.nan)
-        changes = []
-        for rule in self.rules.values():
-            value = values.get(rule.config.indicator)
-            if value is None:
-                continue
-            change = rule.update(t, float(value), self.speed)
-            if change is not None:
-                changes.append(change)
+        changes = self.alarms.add_frame(stamp_to_ns(msg.header.stamp), values)
         if changes:
-            self._announce(
-                [self._rule_status(self.rules[c.name.split('/', 1)[1]], c) for c in changes]
-            )
+            self._announce([self._rule_status(c.name, c) for c in changes])
 
-    def _stale(self) -> bool:
-        now = self.get_clock().now()
-        limit = self.params['stale_after_s'] * 1e9
-        last = self.last_frames
-        return last is None or (now - last).nanoseconds > limit
+    def _update_state(self) -> str:
+        """Return the data state, moving live -> stale/ended when blocks stop."""
+        if self._state in ('live', 'stale'):
+            last = self.last_frames
+            limit = self.params['stale_after_s'] * 1e9
+            quiet = last is None or (self.get_clock().now() - last).nanoseconds > limit
+            if quiet:
+                source_gone = self.count_publishers(self.input.frames_topic) == 0
+                self._state = 'ended' if source_gone else 'stale'
+        return self._state
 
-    def _rule_status(self, rule: AlarmRule, change: Transition | None = None) -> DiagnosticStatus:
-        if self._stale():
-            return self.status(rule.config.name, 'STALE', 'no data', rule.status_values())
-        level = rule.level.name
-        message = change.message if change is not None else rule.message()
+    def _rule_status(self, name: str, change: Transition | None = None) -> DiagnosticStatus:
+        rule = self.alarms.rule(name)
         values: dict[str, Any] = dict(rule.status_values())
-        values['speed_rpm'] = self.speed
+        state = self._state
+        if change is None and state != 'live':
+            message = {'waiting': 'no data yet', 'stale': 'no data', 'ended': 'end of stream'}
+            return self.status(rule.config.name, 'STALE', message[state], values)
+        values['speed_rpm'] = self.alarms.speed_rpm
         if change is not None:
             values['data_time_s'] = f'{change.time_s:.6f}'  # stamp time of the change
-        return self.status(rule.config.name, level, message, values)
+        message_text = change.message if change is not None else rule.message()
+        return self.status(rule.config.name, rule.level.name, message_text, values)
 
-    def _sensor_status(self, name: str) -> DiagnosticStatus:
-        check = self.sensors[name]
-        if self._stale():
-            return self.status(f'gerotor/sensor/{name}', 'STALE', 'no frames', {})
-        level = self.sensor_level[name]
-        message = check.reason if level != Level.OK else 'ok'
+    def _sensor_status(self, name: str, change: SensorChange | None = None) -> DiagnosticStatus:
+        check = self.alarms.sensors[name]
+        state = self._state
+        if change is None and state != 'live':
+            message = {'waiting': 'no frames yet', 'stale': 'no frames', 'ended': 'end of stream'}
+            return self.status(f'gerotor/sensor/{name}', 'STALE', message[state], {})
+        level = self.alarms.sensor_level[name]
+        message_text = check.reason if level != Level.OK else 'ok'
         return self.status(
-            f'gerotor/sensor/{name}', level.name, message, {'bad_blocks': check.bad_blocks}
+            f'gerotor/sensor/{name}', level.name, message_text, {'bad_blocks': check.bad_blocks}
         )
 
     def _announce(self, statuses: list[DiagnosticStatus]) -> None:
@@ -136,38 +120,50 @@ class DetectorNode(GerotorNode):
             self.get_logger().info(f'{s.name}: level {s.level} - {s.message}')
 
     def extra_statuses(self) -> list[DiagnosticStatus]:
-        stale = self._stale()
-        statuses = [self._rule_status(rule) for rule in self.rules.values()]
-        statuses += [self._sensor_status(name) for name in self.sensors]
-        if stale and not self._was_stale:
-            self.alerts_pub.publish(DiagnosticArray(status=statuses))
-        self._was_stale = stale
+        before = self._state
+        state = self._update_state()
+        statuses = [self._rule_status(name) for name in self.alarms.rules]
+        statuses += [self._sensor_status(name) for name in self.alarms.sensors]
+        if state != before and state == 'stale':
+            # Data stopped while the source is still there: that is a fault, said once.
+            array = DiagnosticArray(status=statuses)
+            array.header.stamp = self.get_clock().now().to_msg()
+            self.alerts_pub.publish(array)
+        elif state != before and state == 'ended':
+            # The source left: the stream ended normally, said once and not as a fault.
+            level, message, values = self.node_status()
+            array = DiagnosticArray(
+                status=[self.status('gerotor/detector', level, message, values)]
+            )
+            array.header.stamp = self.get_clock().now().to_msg()
+            self.alerts_pub.publish(array)
+            self.get_logger().info('end of stream: the daq/frames publishers left')
         return statuses
 
     def node_status(self) -> tuple[str, str, dict[str, Any]]:
         level, message, values = super().node_status()
-        if self._stale():
+        state = self._state
+        values['blocks'] = self.input.blocks
+        if state == 'waiting':
+            return 'STALE', 'waiting for daq/frames', values
+        if state == 'stale':
             return 'STALE', 'no daq/frames', values
+        if state == 'ended':
+            return level, 'end of stream', values
         return level, message, values
 
     def _acknowledge(
         self, request: Trigger.Request, response: Trigger.Response
     ) -> Trigger.Response:
-        changes = [
-            c for c in (rule.acknowledge() for rule in self.rules.values()) if c is not None
-        ]
+        changes = self.alarms.acknowledge()
         if changes:
-            self._announce(
-                [self._rule_status(self.rules[c.name.split('/', 1)[1]], c) for c in changes]
-            )
+            self._announce([self._rule_status(c.name, c) for c in changes])
         response.success = True
         response.message = f'acknowledged; {len(changes)} alarm(s) reset'
         return response
 
     def _relearn(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
-        learning = [r.config.name for r in self.rules.values() if r.config.baseline_s > 0]
-        for rule in self.rules.values():
-            rule.relearn()
+        learning = self.alarms.relearn()
         response.success = bool(learning)
         response.message = (
             f'relearning baseline of {", ".join(learning)}'

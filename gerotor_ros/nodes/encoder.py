@@ -18,11 +18,10 @@ import threading
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 from sensor_msgs.msg import JointState
 
 from gerotor_ros.core.errors import ParameterError, SignalError
-from gerotor_ros.core.params import ParamSet, ParamSpec
+from gerotor_ros.core.monitoring.sequencer import Block, Gap
 from gerotor_ros.core.signal.order import TachDetector, pulse_angles
 from gerotor_ros.core.sources import nidaqmx_encoder_plan
 from gerotor_ros.core.stream import StreamInfo
@@ -30,23 +29,9 @@ from gerotor_ros.ros import qos
 from gerotor_ros.ros.frames import ns_to_stamp
 from gerotor_ros.ros.node import GerotorNode, run_node
 from gerotor_ros.ros.stream_input import StreamInput
+from gerotor_ros.specs import ENCODER_SPECS
 
-SPECS = ParamSet(
-    [
-        ParamSpec('source', 'tach', '', 'Where the angle comes from', choices=('tach', 'serial', 'nidaqmx')),
-        ParamSpec('tach_channel', 'tach', '', 'Tach channel in daq/frames (source tach)'),
-        ParamSpec('pulses_per_rev', 1, '', 'Tach pulses per revolution', 1, 100000),
-        ParamSpec('tach_low_v', 1.5, 'V', 'Tach trigger re-arm level', -100.0, 100.0),
-        ParamSpec('tach_high_v', 3.5, 'V', 'Tach trigger level', -100.0, 100.0),
-        ParamSpec('serial_port', '/dev/ttyUSB0', '', 'Serial device of the counter (source serial)'),
-        ParamSpec('serial_baud', 115200, 'baud', 'Serial line speed', 300, 10000000),
-        ParamSpec('counts_per_rev', 4096, '', 'Counts per revolution (serial, nidaqmx: 4 x lines)', 1, 1 << 30),
-        ParamSpec('counter', 'Dev1/ctr0', '', 'NI counter of the encoder (source nidaqmx)'),
-        ParamSpec('encoder_lines', 1024, '', 'Lines of the encoder (source nidaqmx, x4 decoding)', 1, 1 << 24),
-        ParamSpec('sample_clock', '/Dev1/ai/SampleClock', '', 'Sample clock terminal of the counter (source nidaqmx)'),
-        ParamSpec('rate_hz', 1000.0, 'Hz', 'Encoder readings per second (source nidaqmx)', 1.0, 1e6),
-    ]
-)  # fmt: skip
+SPECS = ENCODER_SPECS
 
 
 class EncoderNode(GerotorNode):
@@ -83,21 +68,21 @@ class EncoderNode(GerotorNode):
         self.pulses = 0
         self._origin_index: int | None = None  # stream index of the detector's first sample
 
-    def _on_gap(self, missing: int) -> None:
+    def _on_gap(self, gap: Gap) -> None:
         # Pulses may have been lost in the gap: the count (angle) cannot continue.
-        self.report_error(f'gap of {missing} samples: the angle restarts', 'gap')
+        self.get_logger().info('gap in daq/frames: the angle restarts')
         if self.input.info is not None:
             self._on_info(self.input.info)
         self._last = None
 
-    def _on_block(self, index: int, block: NDArray[np.float32]) -> None:
+    def _on_block(self, block: Block) -> None:
         if self.detector is None:
             return
         if self._origin_index is None:
-            self._origin_index = index
+            self._origin_index = block.index
         try:
             # Edge times count from the detector's first sample.
-            edges = self.detector.update(block[:, self.column])
+            edges = self.detector.update(block.data[:, self.column])
         except SignalError as exc:
             self.report_error(f'tach block dropped: {exc}')
             return

@@ -19,32 +19,13 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from gerotor_ros.bag.errors import BagError
 from gerotor_ros.bag.store import RawMessage, read_messages, topic_types
 from gerotor_ros.core.errors import ParameterError
-from gerotor_ros.core.params import ParamSet, ParamSpec
 from gerotor_ros.ros import qos
 from gerotor_ros.ros.frames import ns_to_stamp
 from gerotor_ros.ros.node import GerotorNode, NodeFinishedError, run_node
+from gerotor_ros.specs import PLAYER_SPECS
 from gerotor_ros.topics import LATCHED_TOPICS
 
-SPECS = ParamSet(
-    [
-        ParamSpec('bag', 'bags/gerotor', '', 'Bag directory to play'),
-        ParamSpec('rate', 1.0, '', 'Playback speed relative to the recording', 0.01, 1000.0),
-        ParamSpec(
-            'start_offset_s', 0.0, 's', 'Skip this much of the bag from its start', 0.0, 1e7
-        ),
-        ParamSpec('loop', False, '', 'Start again at the end'),
-        ParamSpec('publish_clock', False, '', 'Publish /clock with the bag time'),
-        ParamSpec('topics', ['*'], '', 'Topics to play (fnmatch patterns)'),
-        ParamSpec(
-            'wait_for_subscribers',
-            0,
-            '',
-            'Start only when daq/frames has this many subscribers (at most 30 s)',
-            0,
-            1000,
-        ),
-    ]
-)
+SPECS = PLAYER_SPECS
 
 
 class PlayerNode(GerotorNode):
@@ -87,7 +68,12 @@ class PlayerNode(GerotorNode):
         if msg.topic not in self.pubs:
             module, _, name = msg.msgtype.replace('/msg/', '.msg.').rpartition('.')
             msg_class = getattr(__import__(module, fromlist=[name]), name)
-            profile = qos.LATCHED if msg.topic in LATCHED_TOPICS else qos.STREAM
+            if msg.topic in LATCHED_TOPICS:
+                profile = qos.LATCHED
+            elif msg.topic.endswith('/daq/frames'):
+                profile = qos.FRAMES
+            else:
+                profile = qos.STREAM
             self.pubs[msg.topic] = self.create_publisher(msg_class, msg.topic, profile)
         return self.pubs[msg.topic]
 

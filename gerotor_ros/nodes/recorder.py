@@ -16,27 +16,15 @@ from typing import Any
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from gerotor_ros.bag.errors import BagError
-from gerotor_ros.bag.store import BagWriter
-from gerotor_ros.core.errors import ParameterError, SignalError
-from gerotor_ros.core.params import ParamSet, ParamSpec
-from gerotor_ros.core.stream import StreamInfo
+from gerotor_ros.bag.store import BagWriter, frames_stamp_and_width
+from gerotor_ros.core.errors import ParameterError
+from gerotor_ros.core.monitoring.sequencer import BlockSequencer, Gap, Rejected, Segment
 from gerotor_ros.ros import qos
 from gerotor_ros.ros.node import GerotorNode, run_node
+from gerotor_ros.specs import RECORDER_SPECS
 from gerotor_ros.topics import LATCHED_TOPICS, STANDARD_TOPICS, channel_topics
 
-SPECS = ParamSet(
-    [
-        ParamSpec('output', 'bags/gerotor', '', 'Bag directory to create (must not exist)'),
-        ParamSpec('storage', 'mcap', '', 'Storage format', choices=('mcap', 'sqlite3')),
-        ParamSpec('topics', ['/gerotor/daq/*', '/gerotor/encoder/*', '/gerotor/sim/*', '/gerotor/monitor/*', '/gerotor/band_rms/*', '/gerotor/tsa/*', '/gerotor/alerts', '/diagnostics'], '', 'Topics to record (fnmatch patterns)'),
-        ParamSpec('exclude', ['/gerotor/tsa/*/waveform', '/gerotor/tsa/*/order_spectrum'], '', 'Topics not recorded (fnmatch patterns)'),
-        ParamSpec('split_size_mb', 0.0, 'MiB', 'Start a new bag part after this size (0 = never)', 0.0, 1e6),
-        ParamSpec('split_duration_s', 0.0, 's', 'Start a new bag part after this duration (0 = never)', 0.0, 1e7),
-        ParamSpec('discovery_period_s', 0.25, 's', 'How often new matching topics are looked for', 0.01, 60.0),
-    ]
-)  # fmt: skip
-
-_STAMP = struct.Struct('<iI')  # header.stamp right after the 4-byte CDR encapsulation
+SPECS = RECORDER_SPECS
 
 
 class RecorderNode(GerotorNode):
@@ -56,8 +44,8 @@ class RecorderNode(GerotorNode):
         self.subscribed: dict[str, str] = {}
         self.missed_frames = 0
         self.lost = 0
-        self._next_stamp_ns: int | None = None
-        self._block_ns: float | None = None
+        # The nodes' sequencer, fed stamps and lengths only: the same gaps as the monitors.
+        self.sequencer = BlockSequencer()
         self.create_timer(p['discovery_period_s'], self._discover)
         self._discover()
         self.get_logger().info(f'recording into {self.writer.base} ({p["storage"]})')
@@ -109,27 +97,34 @@ class RecorderNode(GerotorNode):
         # std_msgs/String in CDR: encapsulation (4), length (4), characters + NUL.
         (length,) = struct.unpack_from('<I', data, 4)
         try:
-            info = StreamInfo.from_json(bytes(data[8 : 8 + length - 1]).decode())
-        except (SignalError, UnicodeDecodeError) as exc:
+            text = bytes(data[8 : 8 + length - 1]).decode()
+        except UnicodeDecodeError as exc:
             self.report_error(f'daq/info not understood: {exc}', 'bad daq/info')
             return
-        self._block_ns = info.block_size / info.sample_rate_hz * 1e9
-        self._discover(channel_topics(info.channel_names))
+        for event in self.sequencer.add_info_json(text):
+            if isinstance(event, Segment):
+                self._discover(channel_topics(event.info.channel_names))
+            elif isinstance(event, Rejected):
+                self.report_error(event.reason, event.kind)
 
     def _check_frames(self, data: bytes) -> None:
         # Contiguity from the stamps: a block that starts later than the previous one ended
         # means blocks were lost upstream or on the way.
-        sec, nanosec = _STAMP.unpack_from(data, 4)
-        stamp = sec * 1_000_000_000 + nanosec
-        if self._next_stamp_ns is not None and self._block_ns:
-            missing = round((stamp - self._next_stamp_ns) / self._block_ns)
-            if missing > 0:
+        try:
+            stamp, width = frames_stamp_and_width(data)
+        except BagError as exc:
+            self.report_error(str(exc), 'malformed block')
+            return
+        info = self.sequencer.info
+        for event in self.sequencer.place(stamp, width):
+            if isinstance(event, Gap) and info is not None:
+                missing = max(1, round(event.missing / info.block_size))
                 self.missed_frames += missing
                 self.report_error(
                     f'{missing} daq/frames block(s) missing before {stamp} ns', 'missed block'
                 )
-        if self._block_ns:
-            self._next_stamp_ns = stamp + round(self._block_ns)
+            elif isinstance(event, Rejected):
+                self.report_error(event.reason, event.kind)
 
     def node_status(self) -> tuple[str, str, dict[str, Any]]:
         level, message, values = super().node_status()

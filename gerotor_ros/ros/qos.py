@@ -21,7 +21,17 @@ STREAM = QoSProfile(
     durability=DurabilityPolicy.VOLATILE,
     history=HistoryPolicy.KEEP_LAST,
 )
-"""``daq/frames`` and features: reliable with ~1 s of blocks of headroom at 51.2 kHz/256."""
+"""Features and encoder readings: reliable with ~1 s of headroom at 200 messages/s."""
+
+FRAMES = QoSProfile(
+    depth=1000,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+    history=HistoryPolicy.KEEP_LAST,
+)
+"""``daq/frames``: reliable with ~20 s of 1024-sample blocks at 51.2 kHz of headroom on both
+sides, so a consumer that stalls for seconds (a first numba compile, a loaded machine)
+catches up instead of losing blocks: keep-last history gives no backpressure."""
 
 EVENTS = QoSProfile(
     depth=100,

@@ -208,12 +208,18 @@ def band_levels(
     start_index : int
         Stream index of the first sample, carried into the result.
     """
-    freqs, power = power_spectrum(np.atleast_2d(x.T).T, fs, window)
-    values = {'overall': np.sqrt(power.sum(axis=0))}
-    for band in bands:
-        values[band.name] = band_rms_from_power(freqs, power, band.low_hz, band.high_hz)
-    if a_weighted:
-        values['dba'] = spl_db(weighted_rms_from_power(freqs, power))
+    frame = np.atleast_2d(np.asarray(x).T).T
+    names = ['overall', *(b.name for b in bands), *(['dba'] if a_weighted else [])]
+    values = {name: np.empty(frame.shape[1]) for name in names}
+    # One contiguous column at a time: a channel's levels are then the same numbers
+    # whichever other channels share the frame (a 2-D FFT or sum reorders the arithmetic).
+    for k in range(frame.shape[1]):
+        freqs, power = power_spectrum(np.ascontiguousarray(frame[:, k]), fs, window)
+        values['overall'][k] = np.sqrt(power.sum())
+        for band in bands:
+            values[band.name][k] = band_rms_from_power(freqs, power, band.low_hz, band.high_hz)
+        if a_weighted:
+            values['dba'][k] = spl_db(weighted_rms_from_power(freqs, power))
     return BandLevels(start_index, values)
 
 

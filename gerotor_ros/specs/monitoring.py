@@ -1,4 +1,4 @@
-"""Parameter specs of the monitoring nodes, importable without ROS (replay uses them too)."""
+"""Parameter specs of the monitors (tsa, band_rms, detector) and what is built from them."""
 
 from __future__ import annotations
 
@@ -8,24 +8,20 @@ from gerotor_ros.core.detect import RuleConfig
 from gerotor_ros.core.monitor_config import MonitorConfig
 from gerotor_ros.core.params import ParamSet, ParamSpec
 from gerotor_ros.core.stream import StreamInfo
+from gerotor_ros.specs.shared import GEAR_TRAIN_SPECS, TACH_SPECS
 
 TSA_SPECS = ParamSet(
     [
         ParamSpec('channels', ['accel_x', 'accel_y', 'mic'], '', 'Channels to monitor (others are ignored)'),
         ParamSpec('angle_source', 'tach', '', 'Input-shaft angle from the tach channel or encoder/joint_states', choices=('tach', 'encoder')),
-        ParamSpec('tach_channel', 'tach', '', 'Name of the tach channel in daq/frames'),
-        ParamSpec('pulses_per_rev', 1, '', 'Tach pulses per input revolution', 1, 10000),
-        ParamSpec('tach_low_v', 1.5, 'V', 'Tach trigger re-arm level', -100.0, 100.0),
-        ParamSpec('tach_high_v', 3.5, 'V', 'Tach trigger level', -100.0, 100.0),
-        ParamSpec('teeth', [36, 31, 24], '', 'Teeth of input, idle and output gear (daq/info gear_teeth wins)', 6, 400),
-        ParamSpec('rotor_lobes', 4, '', 'Lobes of the gerotor inner rotor (daq/info rotor_lobes wins)', 1, 20),
+        *TACH_SPECS,
+        *GEAR_TRAIN_SPECS,
         ParamSpec('samples_per_rev', 1024, '', 'Angle-domain samples per shaft revolution', 64, 16384),
         ParamSpec('tsa_revs', 16, '', 'Revolutions per TSA record (memory in exponential mode)', 1, 100000),
         ParamSpec('tsa_mode', 'block', '', 'TSA form', choices=('block', 'running', 'exponential')),
         ParamSpec('min_speed_rpm', 600.0, 'rpm', 'Lowest input speed the anti-alias filters are designed for', 10.0, 20000.0),
         ParamSpec('frame_s', 0.32, 's', 'Length of the feature frames', 0.01, 60.0),
-        ParamSpec('band_split_hz', 3000.0, 'Hz', 'Edge between rms1 and rms2', 1.0, 1e6),
-        ParamSpec('band_high_hz', 10000.0, 'Hz', 'Upper edge of rms and rms2', 10.0, 1e6),
+        ParamSpec('mesh_high_hz', 10000.0, 'Hz', 'Highest frequency of the mesh harmonics summed into rms0', 10.0, 1e6),
         ParamSpec('sidebands', 0, '', 'Pump sidebands each side of a mesh harmonic in rms0', 0, 20),
         ParamSpec('publish_waveforms', True, '', 'Publish TSA waveforms and order spectra'),
     ]
@@ -43,8 +39,7 @@ def monitor_config(values: dict[str, Any], info: StreamInfo) -> MonitorConfig:
         tsa_mode=values['tsa_mode'],
         min_speed_rpm=values['min_speed_rpm'],
         frame_s=values['frame_s'],
-        band_split_hz=values['band_split_hz'],
-        band_high_hz=values['band_high_hz'],
+        mesh_high_hz=values['mesh_high_hz'],
         sidebands=values['sidebands'],
     )
 
@@ -63,64 +58,17 @@ _DEFAULTS: dict[str, dict[str, Any]] = {
 def _rule_specs(rule: str) -> list[ParamSpec]:
     d = _DEFAULTS[rule]
     return [
-        ParamSpec(
-            f'{rule}.indicator',
-            d['indicator'],
-            '',
-            f'Feature of monitor/<channel> watched by the {rule} rule',
-        ),
+        ParamSpec(f'{rule}.indicator', d['indicator'], '', f'Feature of monitor/<channel> watched by the {rule} rule'),
         ParamSpec(f'{rule}.alert', d['alert'], d['unit'], 'Alert (WARN) threshold', 0.0, 1e9),
         ParamSpec(f'{rule}.danger', d['danger'], d['unit'], 'Danger (ERROR) threshold', 0.0, 1e9),
-        ParamSpec(
-            f'{rule}.hysteresis',
-            0.2,
-            '',
-            'Fraction below a threshold needed to leave its level',
-            0.0,
-            0.95,
-        ),
-        ParamSpec(
-            f'{rule}.enter_delay_s',
-            0.6,
-            's',
-            'Time a higher level must persist before it is entered',
-            0.0,
-            3600.0,
-        ),
-        ParamSpec(
-            f'{rule}.leave_delay_s',
-            2.0,
-            's',
-            'Time a lower level must persist before it is entered',
-            0.0,
-            3600.0,
-        ),
-        ParamSpec(
-            f'{rule}.min_speed_rpm',
-            d['min_speed'],
-            'rpm',
-            'Rule active from this input speed',
-            0.0,
-            1e5,
-        ),
-        ParamSpec(
-            f'{rule}.max_speed_rpm',
-            100000.0,
-            'rpm',
-            'Rule active up to this input speed',
-            0.0,
-            1e5,
-        ),
+        ParamSpec(f'{rule}.hysteresis', 0.2, '', 'Fraction below a threshold needed to leave its level', 0.0, 0.95),
+        ParamSpec(f'{rule}.enter_delay_s', 0.6, 's', 'Time a higher level must persist before it is entered', 0.0, 3600.0),
+        ParamSpec(f'{rule}.leave_delay_s', 2.0, 's', 'Time a lower level must persist before it is entered', 0.0, 3600.0),
+        ParamSpec(f'{rule}.min_speed_rpm', d['min_speed'], 'rpm', 'Rule active from this input speed', 0.0, 1e5),
+        ParamSpec(f'{rule}.max_speed_rpm', 100000.0, 'rpm', 'Rule active up to this input speed', 0.0, 1e5),
         ParamSpec(f'{rule}.latch', False, '', 'Alarms stay until acknowledged'),
-        ParamSpec(
-            f'{rule}.baseline_s',
-            0.0,
-            's',
-            'Learn a per-speed baseline for this long; thresholds become ratios (0 = off)',
-            0.0,
-            1e6,
-        ),
-    ]
+        ParamSpec(f'{rule}.baseline_s', 0.0, 's', 'Learn a per-speed baseline for this long; thresholds become ratios (0 = off)', 0.0, 1e6),
+    ]  # fmt: skip
 
 
 DETECTOR_SPECS = ParamSet(
@@ -138,12 +86,11 @@ DETECTOR_SPECS = ParamSet(
 def rule_config(rule: str, values: dict[str, Any]) -> RuleConfig:
     """Return the RuleConfig of ``rule`` from validated node parameters."""
     v = DETECTOR_SPECS.section(values, rule)
+    default = _DEFAULTS[rule]
     return RuleConfig(
         name=f'gerotor/{rule}',
         indicator=v['indicator'],
-        unit=str(_DEFAULTS[rule]['unit'])
-        if v['indicator'] == _DEFAULTS[rule]['indicator']
-        else '',
+        unit=str(default['unit']) if v['indicator'] == default['indicator'] else '',
         alert=v['alert'],
         danger=v['danger'],
         hysteresis=v['hysteresis'],
@@ -159,24 +106,11 @@ def rule_config(rule: str, values: dict[str, Any]) -> RuleConfig:
 BAND_RMS_SPECS = ParamSet(
     [
         ParamSpec('frame_duration_s', 0.16, 's', 'Length of each analysis frame', 1e-3, 60.0),
-        ParamSpec(
-            'update_period_s', 0.16, 's', 'Time between published values (frame hop)', 1e-3, 60.0
-        ),
-        ParamSpec(
-            'band_split_hz', 3000.0, 'Hz', 'Edge between rms1 (below) and rms2 (above)', 1.0, 1e6
-        ),
-        ParamSpec(
-            'extra_bands_hz',
-            [3000.0, 8000.0],
-            'Hz',
-            'Further bands as flat [low, high, ...] pairs, published as band_<low>_<high>',
-            0.0,
-            1e6,
-        ),
+        ParamSpec('update_period_s', 0.16, 's', 'Time between published values (frame hop)', 1e-3, 60.0),
+        ParamSpec('band_split_hz', 3000.0, 'Hz', 'Edge between rms1 (below) and rms2 (above)', 1.0, 1e6),
+        ParamSpec('extra_bands_hz', [3000.0, 8000.0], 'Hz', 'Further bands as flat [low, high, ...] pairs, published as band_<low>_<high>', 0.0, 1e6),
         ParamSpec('window', 'hann', '', 'Analysis window', choices=('hann', 'rect')),
-        ParamSpec(
-            'a_weighted_channels', ['mic'], '', 'Channels (in Pa) that also get the dBA level'
-        ),
+        ParamSpec('a_weighted_channels', ['mic'], '', 'Channels (in Pa) that also get the dBA level'),
         ParamSpec('exclude_channels', ['tach'], '', 'Channels not analysed'),
     ]
-)
+)  # fmt: skip

@@ -1,0 +1,88 @@
+"""The operating point of a replayed stream and the model run at the same point."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from gerotor_ros.bag.errors import BagError
+from gerotor_ros.core.model import SpeedProfile
+from gerotor_ros.core.model_params import ModelParams
+from gerotor_ros.core.monitoring.pipeline import PipelineResult, run_stream
+from gerotor_ros.core.rig import SimulatedRig
+from gerotor_ros.core.sensors import SensorParams
+from gerotor_ros.core.stream import StreamInfo
+from gerotor_ros.specs import MonitoringParams
+
+CONSTANT_SPEED_SPREAD = 0.02
+"""A profile whose 5-95 % speed spread is below this fraction of the median is constant."""
+
+PROFILE_POINTS = 200
+"""Speed-profile points kept in the report at most."""
+
+
+def operating_point(result: PipelineResult) -> dict[str, Any]:
+    """Return the estimated operating point: median speed and the speed profile (rpm).
+
+    Raises
+    ------
+    BagError
+        If no speed was measured.
+    """
+    if not result.speeds:
+        raise BagError('no shaft speed could be measured (no tach pulses or encoder readings)')
+    t = np.array([s[0] for s in result.speeds])
+    rpm = np.array([s[1] for s in result.speeds])
+    spread = float((np.percentile(rpm, 95) - np.percentile(rpm, 5)) / np.median(rpm))
+    step = max(1, len(t) // PROFILE_POINTS)
+    return {
+        'input_speed_rpm': float(np.median(rpm)),
+        'min_speed_rpm': float(rpm.min()),
+        'max_speed_rpm': float(rpm.max()),
+        'profile': 'constant' if spread < CONSTANT_SPEED_SPREAD else 'varying',
+        'speed_profile': [
+            {'t_s': float(a), 'rpm': float(b)} for a, b in zip(t[::step], rpm[::step])
+        ],
+    }
+
+
+SIM_RATES_HZ = (25600.0, 51200.0, 102400.0)
+"""Sample rates the simulated rig supports."""
+
+
+def simulate(
+    info: StreamInfo,
+    speed_rpm: float,
+    seconds: float,
+    params: MonitoringParams | None = None,
+) -> PipelineResult:
+    """Run the model at ``speed_rpm`` with the stream's model parameters and the pipeline.
+
+    The model gets the stream's channels (plus ``accel_x`` and a tach if it lacks them) and
+    the monitors run with the same ``params`` as on the recording.
+    """
+    model = info.extra.get('model')
+    params_model = (
+        ModelParams.from_mapping(model) if isinstance(model, dict) else ModelParams.from_mapping()
+    )
+    fs = info.sample_rate_hz
+    rate = fs if fs in SIM_RATES_HZ else 51200.0
+    cavitation = bool(info.extra.get('cavitation_enabled', False))
+    sensors = SensorParams(sample_rate_hz=rate, cavitation_enabled=cavitation)
+    names = [
+        n for n in info.channel_names if n in ('accel_x', 'accel_y', 'accel_z', 'mic', 'tach')
+    ]
+    if 'accel_x' not in names:
+        names = ['accel_x', *names]
+    if 'tach' not in names:
+        names.append('tach')
+    rig = SimulatedRig(
+        params_model, sensors, SpeedProfile(speed_rpm), names, info.block_size, seed=1
+    )
+    sim_info = rig.stream_info()
+    blocks = (
+        (round(rig.next_index * 1e9 / rate), rig.next_block().samples)
+        for _ in range(int(seconds * rate / info.block_size))
+    )
+    return run_stream(sim_info, blocks, params)

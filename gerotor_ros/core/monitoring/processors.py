@@ -1,0 +1,393 @@
+"""The monitors' processing, built from (parameters, StreamInfo) and fed sequenced blocks.
+
+One processor per monitor; the ``tsa``, ``band_rms`` and ``detector`` nodes wrap one each,
+and the offline replay runs the same three on a bag. Each takes the events of a
+:class:`~gerotor_ros.core.monitoring.sequencer.BlockSequencer` (blocks with their stream
+index, gaps) and returns what became complete, with stream indices; the caller turns
+indices into stamps with the sequencer and publishes or accumulates.
+
+- :class:`TsaProcessor`: shaft angle (tach or encoder), order tracking, TSA per shaft and
+  the order/envelope frame features of every monitored channel.
+- :class:`BandProcessor`: overall, band and A-weighted levels of every analysed channel
+  (the only owner of ``rms_overall``, ``rms1``, ``rms2``, ``band_*`` and ``dba``).
+- :class:`AlarmProcessor`: the alarm rules on one channel's frame features and the sensor
+  checks on every channel's blocks.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from gerotor_ros.core.detect import (
+    AlarmRule,
+    Level,
+    SensorCheck,
+    Transition,
+    block_sensor_stats,
+)
+from gerotor_ros.core.params import split_list
+from gerotor_ros.core.signal.bands import Band, BandRmsTracker
+from gerotor_ros.core.stream import StreamInfo
+from gerotor_ros.specs import RULES, monitor_config, rule_config
+
+if TYPE_CHECKING:  # the compiled kernels load only where the tsa processor is built
+    from gerotor_ros.core.monitor import AngleSource, ChannelMonitor, TsaFeatures
+
+Params = Mapping[str, Any]
+
+
+@dataclass(frozen=True)
+class FrameOutput:
+    """Frame features of one channel: the frame starts at stream sample ``start_index``."""
+
+    channel: str
+    start_index: int
+    speed_rpm: float
+    values: dict[str, float]
+
+
+@dataclass(frozen=True)
+class TsaOutput:
+    """One completed TSA record of one channel (``record.end_time_s`` in stream seconds)."""
+
+    channel: str
+    record: TsaFeatures
+
+
+class TsaProcessor:
+    """Order tracking and TSA of the monitored channels, sharing one shaft angle.
+
+    Parameters
+    ----------
+    params : mapping
+        Validated ``tsa`` parameters.
+    info : StreamInfo
+        The segment's stream description.
+    channels : sequence of str, optional
+        Monitor only these (a part of a parallel replay); default: the configured channels
+        present in ``info``.
+    """
+
+    def __init__(
+        self, params: Params, info: StreamInfo, channels: Sequence[str] | None = None
+    ) -> None:
+        self.params = params
+        self.info = info
+        self.fs = info.sample_rate_hz
+        self.config = monitor_config(dict(params), info)
+        self.columns = {name: i for i, name in enumerate(info.channel_names)}
+        wanted = [n for n in params['channels'] if n in self.columns]
+        self.channels = [n for n in wanted if channels is None or n in channels]
+        self.problems: list[str] = []
+        source = params['angle_source']
+        self._tach_column: int | None = None
+        if source == 'tach':
+            if params['tach_channel'] in self.columns:
+                self._tach_column = self.columns[params['tach_channel']]
+            else:
+                self.problems.append(
+                    f'no tach channel {params["tach_channel"]!r} in daq/info '
+                    f'{info.channel_names}: no shaft speed'
+                )
+        self._origin: int | None = None  # stream index of the monitors' sample 0
+        self._build()
+
+    def _build(self) -> None:
+        from gerotor_ros.core.monitor import AngleSource, ChannelMonitor
+
+        p = self.params
+        self.angle: AngleSource = AngleSource(
+            self.fs, p['pulses_per_rev'], low_v=p['tach_low_v'], high_v=p['tach_high_v']
+        )
+        self.monitors: dict[str, ChannelMonitor] = {
+            n: ChannelMonitor(self.fs, self.config, self.angle) for n in self.channels
+        }
+
+    @property
+    def started(self) -> bool:
+        """Return True once the monitors have taken samples since the last (re)start."""
+        return self._origin is not None
+
+    def restart(self) -> None:
+        """Forget the angle, the averages and the frames: tracking starts at the next block."""
+        self._origin = None
+        self._build()
+
+    def gap(self, gap: Any) -> None:
+        """Handle a gap: pulses and samples are missing, so tracking restarts after it."""
+        self.restart()
+
+    def begin(self, index: int) -> None:
+        """Set the time origin at stream sample ``index`` unless tracking already runs.
+
+        Call it when a block arrives, before feeding encoder readings that follow it.
+        """
+        if self._origin is None:
+            self._origin = index
+
+    def add_encoder(self, t_s: float, theta_rad: float) -> None:
+        """Feed one encoder reading: stream time (s from sample 0) and unwrapped angle (rad).
+
+        Readings before the first block after a (re)start are ignored (no time origin yet).
+
+        Raises
+        ------
+        gerotor_ros.core.errors.SignalError
+            If the reading is not after the previous one.
+        """
+        if self._origin is None or self.params['angle_source'] != 'encoder':
+            return
+        t = t_s - self._origin / self.fs
+        self.angle.add_encoder(np.array([t]), np.array([theta_rad]))
+
+    def add_block(
+        self, index: int, data: NDArray[np.floating]
+    ) -> tuple[list[FrameOutput], list[TsaOutput]]:
+        """Process samples (n, channels) starting at stream sample ``index``.
+
+        Raises
+        ------
+        gerotor_ros.core.errors.SignalError
+            If the block cannot be processed; call :meth:`restart` and go on.
+        """
+        self.begin(index)
+        origin = index if self._origin is None else self._origin
+        if self._tach_column is not None:
+            self.angle.add_tach(data[:, self._tach_column])
+        frames: list[FrameOutput] = []
+        records: list[TsaOutput] = []
+        shift = origin / self.fs
+        for name, monitor in self.monitors.items():
+            monitor.add_samples(data[:, self.columns[name]])
+            for record in monitor.tsa_records():
+                moved = dataclasses.replace(record, end_time_s=record.end_time_s + shift)
+                records.append(TsaOutput(name, moved))
+            for frame in monitor.frames():
+                frames.append(
+                    FrameOutput(name, origin + frame.start_index, frame.speed_rpm, frame.values)
+                )
+        return frames, records
+
+    def has_angle(self) -> bool:
+        """Return True when the shaft angle is known (at least two angle knots)."""
+        return bool(self.angle.clock.t.size >= 2)
+
+
+def band_list(params: Params) -> list[Band]:
+    """Return the bands of validated ``band_rms`` parameters (rms1, rms2, extra bands)."""
+    split = params['band_split_hz']
+    bands = [Band('rms1', 0.0, split), Band('rms2', split, math.inf)]
+    for low, high in split_list(params['extra_bands_hz'], 2, 'extra_bands_hz'):
+        bands.append(Band(f'band_{low:g}_{high:g}', low, high))
+    return bands
+
+
+UNIT_SUFFIXES = {'m/s^2': 'm_s2', 'Pa': 'pa', 'V': 'v'}
+
+
+def unit_suffix(unit: str) -> str:
+    """Return the suffix a unit gives value names (``m/s^2`` -> ``m_s2``)."""
+    return UNIT_SUFFIXES.get(unit, unit.replace('/', '_'))
+
+
+@dataclass(frozen=True)
+class BandOutput:
+    """Band levels of one channel's frame starting at stream sample ``start_index``.
+
+    ``values`` are keyed ``rms_overall``, ``rms1``, ``rms2``, ``band_<lo>_<hi>`` (channel
+    units) and ``dba``; :meth:`BandProcessor.topic_names` gives the published names.
+    """
+
+    channel: str
+    start_index: int
+    values: dict[str, float]
+
+
+class BandProcessor:
+    """Overall and band RMS, and the A-weighted level, of every analysed channel.
+
+    Channels are analysed in two groups (A-weighted or not), one FFT call per frame each.
+
+    Parameters
+    ----------
+    params : mapping
+        Validated ``band_rms`` parameters.
+    info : StreamInfo
+        The segment's stream description.
+    channels : sequence of str, optional
+        Analyse only these (a part of a parallel replay).
+    """
+
+    def __init__(
+        self, params: Params, info: StreamInfo, channels: Sequence[str] | None = None
+    ) -> None:
+        fs = info.sample_rate_hz
+        self.frame = max(2, round(params['frame_duration_s'] * fs))
+        self.hop = min(self.frame, max(1, round(params['update_period_s'] * fs)))
+        self.bands = band_list(params)
+        self.groups: list[tuple[BandRmsTracker, list[str], list[int]]] = []
+        self.units = {c.name: c.unit for c in info.channels}
+        self._keys: dict[str, list[str]] = {}
+        for weighted in (False, True):
+            members = [
+                (column, channel.name)
+                for column, channel in enumerate(info.channels)
+                if channel.name not in params['exclude_channels']
+                and (channels is None or channel.name in channels)
+                and (channel.name in params['a_weighted_channels']) == weighted
+            ]
+            if not members:
+                continue
+            tracker = BandRmsTracker(
+                fs, len(members), self.frame, self.hop, self.bands,
+                window=params['window'], a_weighted=weighted,
+            )  # fmt: skip
+            self.groups.append((tracker, [n for _, n in members], [i for i, _ in members]))
+            keys = ['rms_overall', *(b.name for b in self.bands), *(['dba'] if weighted else [])]
+            for _, name in members:
+                self._keys[name] = keys
+        self.channels = [n for n in info.channel_names if n in self._keys]
+
+    def topic_names(self, channel: str) -> list[str]:
+        """Return the published value names of ``channel``, units in the names."""
+        suffix = unit_suffix(self.units[channel])
+        return [k if k == 'dba' else f'{k}_{suffix}' for k in self._keys[channel]]
+
+    def gap(self, gap: Any) -> None:
+        """Handle a gap of ``gap.missing`` samples: framing restarts after it."""
+        for tracker, _, _ in self.groups:
+            tracker.skip(gap.missing)
+
+    def add_block(self, index: int, data: NDArray[np.floating]) -> list[BandOutput]:
+        """Process samples (n, channels) starting at stream sample ``index``.
+
+        Raises
+        ------
+        gerotor_ros.core.errors.SignalError
+            If a group's block cannot be processed (that group's block is dropped).
+        """
+        out: list[BandOutput] = []
+        for tracker, names, columns in self.groups:
+            for levels in tracker.update(data[:, columns]):
+                for k, name in enumerate(names):
+                    values = {
+                        key: float(v[k])
+                        for key, v in zip(self._keys[name], levels.values.values())
+                    }
+                    out.append(BandOutput(name, levels.start_index, values))
+        return out
+
+
+@dataclass(frozen=True)
+class SensorChange:
+    """A channel's sensor check changed level (``reason`` says why)."""
+
+    channel: str
+    level: Level
+    reason: str
+    bad_blocks: int
+
+
+class AlarmProcessor:
+    """The alarm rules on one channel's frame features and the per-channel sensor checks.
+
+    Parameters
+    ----------
+    params : mapping
+        Validated ``detector`` parameters.
+    info : StreamInfo, optional
+        The stream description (see :meth:`set_stream`); the rules need none.
+    """
+
+    def __init__(self, params: Params, info: StreamInfo | None = None) -> None:
+        self.params = params
+        self.channel: str = params['channel']
+        self.rules = {r: AlarmRule(rule_config(r, dict(params))) for r in RULES}
+        self.sensors: dict[str, SensorCheck] = {}
+        self.sensor_level: dict[str, Level] = {}
+        self._columns: list[int] = []
+        self.speed_rpm = math.nan
+        self.problems: list[str] = []
+        if info is not None:
+            self.set_stream(info)
+
+    def set_stream(self, info: StreamInfo) -> None:
+        """Check the channels of a (new) stream segment; the rules keep their state."""
+        p = self.params
+        self.sensors = {
+            c.name: SensorCheck(
+                c.name, p['flat_threshold'], p['clip_level'], blocks_to_fault=p['fault_blocks']
+            )
+            for c in info.channels
+            if c.name != 'tach'
+        }
+        self.sensor_level = {n: Level.OK for n in self.sensors}
+        self._columns = [info.channel_names.index(n) for n in self.sensors]
+        self.problems = []
+        if self.channel not in info.channel_names:
+            self.problems.append(
+                f'detector channel {self.channel!r} is not in daq/info {info.channel_names}: '
+                'no process alarms'
+            )
+
+    def rule(self, name: str) -> AlarmRule:
+        """Return the rule of a status name (``gerotor/cavitation``) or a rule name."""
+        return self.rules[name.split('/', 1)[-1]]
+
+    def add_frame(self, stamp_ns: int, values: Mapping[str, float]) -> list[Transition]:
+        """Judge one frame of the detector channel's features (``speed_rpm`` among them).
+
+        ``stamp_ns`` is the stamp of the frame's first sample; rules run on data time.
+        """
+        self.speed_rpm = float(values.get('speed_rpm', math.nan))
+        t = stamp_ns * 1e-9
+        changes = []
+        for rule in self.rules.values():
+            value = values.get(rule.config.indicator)
+            if value is None:
+                continue
+            change = rule.update(t, float(value), self.speed_rpm)
+            if change is not None:
+                changes.append(change)
+        return changes
+
+    def add_block(self, data: NDArray[np.floating]) -> list[SensorChange]:
+        """Check one DAQ block (n, channels) of every channel; return level changes."""
+        ptp, clipped = block_sensor_stats(data[:, self._columns], self.params['clip_level'])
+        changes = []
+        for k, (name, check) in enumerate(self.sensors.items()):
+            level = check.update_stats(float(ptp[k]), float(clipped[k]))
+            if level != self.sensor_level[name]:
+                self.sensor_level[name] = level
+                changes.append(SensorChange(name, level, check.reason, check.bad_blocks))
+        return changes
+
+    def acknowledge(self) -> list[Transition]:
+        """Reset latched alarms to what the values now justify."""
+        return [c for c in (r.acknowledge() for r in self.rules.values()) if c is not None]
+
+    def relearn(self) -> list[str]:
+        """Start baseline learning again; return the rules that learn a baseline."""
+        for rule in self.rules.values():
+            rule.relearn()
+        return [r.config.name for r in self.rules.values() if r.config.baseline_s > 0]
+
+
+__all__ = [
+    'AlarmProcessor',
+    'BandOutput',
+    'BandProcessor',
+    'FrameOutput',
+    'SensorChange',
+    'TsaOutput',
+    'TsaProcessor',
+    'band_list',
+    'unit_suffix',
+]

@@ -1,0 +1,110 @@
+"""Every node's parameter spec, importable without ROS (the CLI and the replay use them too).
+
+One :class:`~gerotor_ros.core.params.ParamSet` per executable feeds the ROS parameter
+descriptors, the YAML files in ``config/``, ``gerotor params`` and the offline replay, which
+takes the very ``--params-file`` YAML files the nodes take.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from gerotor_ros.core.errors import ParameterError
+from gerotor_ros.core.params import ParamSet, load_params_file
+from gerotor_ros.specs.bags import PLAYER_SPECS, RECORDER_SPECS
+from gerotor_ros.specs.monitoring import (
+    BAND_RMS_SPECS,
+    DETECTOR_SPECS,
+    RULES,
+    TSA_SPECS,
+    monitor_config,
+    rule_config,
+)
+from gerotor_ros.specs.shared import GEAR_TRAIN_SPECS, TACH_SPECS
+from gerotor_ros.specs.sources import DAQ_SPECS, ENCODER_SPECS, SIM_RIG_SPECS
+
+NODE_SPECS: dict[str, ParamSet] = {
+    'band_rms': BAND_RMS_SPECS,
+    'daq': DAQ_SPECS,
+    'detector': DETECTOR_SPECS,
+    'encoder': ENCODER_SPECS,
+    'player': PLAYER_SPECS,
+    'recorder': RECORDER_SPECS,
+    'sim_rig': SIM_RIG_SPECS,
+    'tsa': TSA_SPECS,
+}
+"""Executable name -> its parameter spec."""
+
+MONITOR_NODES = ('tsa', 'band_rms', 'detector')
+"""The nodes whose processing the offline replay repeats."""
+
+
+def node_specs(node: str) -> ParamSet:
+    """Return the ParamSet of ``node``.
+
+    Raises
+    ------
+    ParameterError
+        If there is no such node.
+    """
+    try:
+        return NODE_SPECS[node]
+    except KeyError:
+        raise ParameterError(f'unknown node {node!r}; known: {", ".join(NODE_SPECS)}') from None
+
+
+def node_params(node: str, files: Sequence[str | Path] = ()) -> dict[str, Any]:
+    """Return the validated parameters of ``node``: defaults, then each file's section in turn.
+
+    A later file overrides an earlier one, as repeated ``--params-file`` do for a node.
+    """
+    specs = node_specs(node)
+    values: dict[str, Any] = {}
+    for path in files:
+        values.update(load_params_file(path, node))
+    return specs.validate(values)
+
+
+@dataclass(frozen=True)
+class MonitoringParams:
+    """The validated parameters of the three monitors, as the live nodes would read them."""
+
+    tsa: dict[str, Any] = field(default_factory=lambda: node_params('tsa'))
+    band_rms: dict[str, Any] = field(default_factory=lambda: node_params('band_rms'))
+    detector: dict[str, Any] = field(default_factory=lambda: node_params('detector'))
+
+    @classmethod
+    def from_files(cls, files: Sequence[str | Path] = ()) -> MonitoringParams:
+        """Read the monitors' sections of ROS 2 parameter files (``/**/tsa:`` ...).
+
+        Raises
+        ------
+        ParameterError
+            If a file is unreadable or a value is invalid for its node.
+        """
+        return cls(*(node_params(node, files) for node in MONITOR_NODES))
+
+
+__all__ = [
+    'BAND_RMS_SPECS',
+    'DAQ_SPECS',
+    'DETECTOR_SPECS',
+    'ENCODER_SPECS',
+    'GEAR_TRAIN_SPECS',
+    'MONITOR_NODES',
+    'NODE_SPECS',
+    'PLAYER_SPECS',
+    'RECORDER_SPECS',
+    'RULES',
+    'SIM_RIG_SPECS',
+    'TACH_SPECS',
+    'TSA_SPECS',
+    'MonitoringParams',
+    'monitor_config',
+    'node_params',
+    'node_specs',
+    'rule_config',
+]
