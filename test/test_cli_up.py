@@ -101,3 +101,38 @@ def test_the_composed_monitors_refuse_a_bad_parameter_and_name_its_node(ros_env)
     assert done.returncode == 2
     assert "error in TsaNode: parameter 'samples_per_rev': value 3 is outside" in done.stderr
     assert 'Traceback' not in done.stderr
+
+
+def test_a_first_run_with_an_empty_numba_cache_loses_no_block_in_any_monitor(ros_env, tmp_path):
+    # A fresh clone's first run: nothing compiled yet (a private, empty numba cache).
+    env = {**ros_env, 'NUMBA_CACHE_DIR': str(tmp_path / 'numba-cache')}
+    bag = tmp_path / 'bag'
+    done = subprocess.run(
+        [str(BIN / 'gerotor'), 'up', 'healthy_700', '--duration', '4', '--out', str(tmp_path / 'up'),
+         '--record', str(bag)],
+        capture_output=True, text=True, env=env, timeout=180,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert list((tmp_path / 'numba-cache').iterdir()), 'the kernels were not compiled afresh'
+    logs = {p.stem: p.read_text() for p in (tmp_path / 'up' / 'logs').glob('*.log')}
+    for node in ('tsa', 'band_rms', 'detector'):
+        assert 'gap' not in logs[node], logs[node]
+    from gerotor_ros.bag.store import deserialize, read_messages
+
+    # The monitors' own counts on /diagnostics: every block taken, no gap, nothing dropped.
+    last: dict[str, dict[str, str]] = {}
+    for msg in read_messages(bag, topics=['/diagnostics']):
+        for s in deserialize(msg).status:
+            if s.name in ('gerotor/tsa', 'gerotor/band_rms'):
+                last[s.name] = {k.key: k.value for k in s.values}
+    for name in ('gerotor/tsa', 'gerotor/band_rms'):
+        assert last[name]['blocks'] == '200' and last[name]['gaps'] == '0', last
+        assert 'dropped_inputs' not in last[name], last
+    counts = {}
+    for msg in read_messages(
+        bag, topics=['/gerotor/monitor/accel_x', '/gerotor/band_rms/accel_x']
+    ):
+        counts[msg.topic] = counts.get(msg.topic, 0) + 1
+    # 4 s in frames of 0.32 s (tsa) and 0.16 s (band_rms): all of them.
+    assert counts['/gerotor/monitor/accel_x'] == 12
+    assert counts['/gerotor/band_rms/accel_x'] == 25

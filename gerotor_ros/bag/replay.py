@@ -15,11 +15,15 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-from numpy.typing import NDArray
-
 from gerotor_ros.bag.errors import BagError
-from gerotor_ros.bag.store import BagContents, RawMessage, deserialize, read_messages, typestore
+from gerotor_ros.bag.store import (
+    BagContents,
+    RawMessage,
+    decode_frames,
+    deserialize,
+    read_messages,
+    typestore,
+)
 from gerotor_ros.core.errors import SignalError
 from gerotor_ros.core.monitoring.pipeline import (
     MonitoringPipeline,
@@ -35,13 +39,6 @@ ProgressCallback = Callable[[float, float], None]
 
 PROGRESS_BLOCKS = 500
 """Blocks between two progress reports."""
-
-
-def frames_of(msg: Any) -> tuple[list[str], NDArray[np.float32], int]:
-    """Return channel names, samples (n, channels) and stamp (ns) of a deserialized block."""
-    names = [f.name for f in msg.fields]
-    data = np.frombuffer(msg.data, '<f4').reshape(msg.width, len(names))
-    return names, data, int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
 
 
 def _stamp_ns(header: Any) -> int:
@@ -81,8 +78,8 @@ class BagDispatcher:
 
     def _frames(self, msg: RawMessage) -> None:
         try:
-            names, block, stamp = frames_of(deserialize(msg, self.store))
-        except (BagError, ValueError) as exc:
+            stamp, names, block = decode_frames(msg.data)
+        except BagError as exc:
             self.pipe.add_problem('malformed block', f'frame at {msg.timestamp_ns} ns: {exc}')
             return
         self.pipe.add_block(stamp, names, block)

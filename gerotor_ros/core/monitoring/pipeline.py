@@ -312,9 +312,8 @@ class MonitoringPipeline:
         assert self.tsa is not None
         self.tsa.begin(block.index)  # encoder readings after this block need the origin
         self.end_ns = block.stamp_ns + round(block.data.shape[0] * 1e9 / self.tsa.fs)
-        if self.alarms is not None:
-            for change in self.alarms.add_block(block.data):
-                self._alert(f'gerotor/sensor/{change.channel}', change.level, block.stamp_ns)
+        if self._batch and block.data.shape[0] != self._batch[0].data.shape[0]:
+            self._flush()  # a batch holds blocks of one size (the sensor checks count blocks)
         self._batch.append(block)
         self._batch_samples += block.data.shape[0]
         if self._batch_samples >= BATCH_SAMPLES:
@@ -329,6 +328,10 @@ class MonitoringPipeline:
         self._batch, self._batch_samples = [], 0
         index = batch[0].index
         data = batch[0].data if len(batch) == 1 else np.concatenate([b.data for b in batch])
+        if self.alarms is not None:
+            for number, change in self.alarms.add_blocks(data, batch[0].data.shape[0]):
+                name = f'gerotor/sensor/{change.channel}'
+                self._alert(name, change.level, batch[number].stamp_ns)
         try:
             frames, records = self.tsa.add_block(index, data)
         except SignalError as exc:

@@ -25,13 +25,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
-from gerotor_ros.core.detect import (
-    AlarmRule,
-    Level,
-    SensorCheck,
-    Transition,
-    block_sensor_stats,
-)
+from gerotor_ros.core.detect import AlarmRule, Level, SensorCheck, Transition
 from gerotor_ros.core.params import split_list
 from gerotor_ros.core.signal.bands import Band, BandRmsTracker
 from gerotor_ros.core.stream import StreamInfo
@@ -360,13 +354,33 @@ class AlarmProcessor:
 
     def add_block(self, data: NDArray[np.floating]) -> list[SensorChange]:
         """Check one DAQ block (n, channels) of every channel; return level changes."""
-        ptp, clipped = block_sensor_stats(data[:, self._columns], self.params['clip_level'])
+        return [change for _, change in self.add_blocks(data, data.shape[0])]
+
+    def add_blocks(
+        self, data: NDArray[np.floating], block_size: int
+    ) -> list[tuple[int, SensorChange]]:
+        """Check consecutive DAQ blocks of ``block_size`` samples joined in ``data``.
+
+        The same decisions as :meth:`add_block` on each block in turn (a fault needs
+        ``fault_blocks`` bad DAQ blocks in a row), with the statistics of all blocks in
+        one array operation. Returns (block number within ``data``, change) pairs.
+        """
+        columns = data[:, self._columns]
+        blocks = columns.shape[0] // block_size
+        if blocks * block_size != columns.shape[0]:
+            raise ValueError(f'{columns.shape[0]} samples are not whole blocks of {block_size}')
+        shaped = columns.reshape(blocks, block_size, len(self._columns))
+        ptp = (shaped.max(axis=1) - shaped.min(axis=1)).astype(np.float64)
+        clip = self.params['clip_level']
+        clipped = np.count_nonzero(np.abs(shaped) >= clip, axis=1) / block_size
         changes = []
-        for k, (name, check) in enumerate(self.sensors.items()):
-            level = check.update_stats(float(ptp[k]), float(clipped[k]))
-            if level != self.sensor_level[name]:
-                self.sensor_level[name] = level
-                changes.append(SensorChange(name, level, check.reason, check.bad_blocks))
+        checks = list(self.sensors.items())
+        for b in range(blocks):
+            for k, (name, check) in enumerate(checks):
+                level = check.update_stats(float(ptp[b, k]), float(clipped[b, k]))
+                if level != self.sensor_level[name]:
+                    self.sensor_level[name] = level
+                    changes.append((b, SensorChange(name, level, check.reason, check.bad_blocks)))
         return changes
 
     def acknowledge(self) -> list[Transition]:

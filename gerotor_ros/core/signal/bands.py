@@ -182,6 +182,33 @@ class BandLevels:
     values: dict[str, NDArray[np.float64]]
 
 
+@dataclass(frozen=True)
+class _BandPlan:
+    """Bin ranges of the bands and the A-weighting power gain for one frame length."""
+
+    slices: tuple[tuple[int, int], ...]
+    a_gain: NDArray[np.float64] | None
+
+
+@functools.lru_cache(maxsize=64)
+def _band_plan(n: int, fs: float, bands: tuple[Band, ...], a_weighted: bool) -> _BandPlan:
+    """Return the cached plan of a frame length: bins ``low <= f < high`` per band."""
+    freqs = np.fft.rfftfreq(n, 1.0 / fs)
+    slices = []
+    for band in bands:
+        if not band.high_hz > band.low_hz:
+            raise SignalError(
+                f'band upper edge {band.high_hz} Hz must exceed lower edge {band.low_hz} Hz'
+            )
+        lo = int(np.searchsorted(freqs, band.low_hz, side='left'))
+        hi = int(np.searchsorted(freqs, band.high_hz, side='left'))
+        slices.append((lo, hi))
+    gain = a_weighting_power(freqs) if a_weighted else None
+    if gain is not None:
+        gain.setflags(write=False)
+    return _BandPlan(tuple(slices), gain)
+
+
 def band_levels(
     x: NDArray[np.floating],
     fs: float,
@@ -209,17 +236,18 @@ def band_levels(
         Stream index of the first sample, carried into the result.
     """
     frame = np.atleast_2d(np.asarray(x).T).T
+    plan = _band_plan(frame.shape[0], float(fs), tuple(bands), a_weighted)
     names = ['overall', *(b.name for b in bands), *(['dba'] if a_weighted else [])]
     values = {name: np.empty(frame.shape[1]) for name in names}
     # One contiguous column at a time: a channel's levels are then the same numbers
     # whichever other channels share the frame (a 2-D FFT or sum reorders the arithmetic).
     for k in range(frame.shape[1]):
-        freqs, power = power_spectrum(np.ascontiguousarray(frame[:, k]), fs, window)
+        _, power = power_spectrum(np.ascontiguousarray(frame[:, k]), fs, window)
         values['overall'][k] = np.sqrt(power.sum())
-        for band in bands:
-            values[band.name][k] = band_rms_from_power(freqs, power, band.low_hz, band.high_hz)
-        if a_weighted:
-            values['dba'][k] = spl_db(weighted_rms_from_power(freqs, power))
+        for band, (lo, hi) in zip(bands, plan.slices):
+            values[band.name][k] = np.sqrt(power[lo:hi].sum())
+        if plan.a_gain is not None:
+            values['dba'][k] = spl_db(np.sqrt((plan.a_gain * power).sum()))
     return BandLevels(start_index, values)
 
 
