@@ -161,3 +161,34 @@ def test_a_parallel_replay_gives_the_results_of_one_process(tmp_path):
     key = lambda f: (f[1], f[0])  # noqa: E731
     assert sorted(two.frames, key=key) == sorted(one.frames, key=key)
     assert (two.blocks, two.duration_s) == (one.blocks, one.duration_s)
+
+
+def test_replay_takes_the_nodes_parameter_files_and_they_change_the_analysis(tmp_path):
+    names, samples = synthetic_stream(4.0, 1200.0)
+    write_bag(tmp_path / 'bag', names, samples)
+    # The nodes' own YAML layout; the sim_rig section is someone else's and is left alone.
+    rig = tmp_path / 'rig.yaml'
+    rig.write_text(
+        '/**/detector:\n  ros__parameters:\n'
+        '    backlash_impact: {alert: 1.0, danger: 1.2, enter_delay_s: 0.0}\n'
+        '/**/band_rms:\n  ros__parameters:\n    band_split_hz: 500.0\n'
+        '/**/sim_rig:\n  ros__parameters:\n    input_speed_rpm: 900.0\n'
+    )
+    done = _gerotor('replay', str(tmp_path / 'bag'), '--out', str(tmp_path / 'rep'),
+                    '--model-seconds', '0', '--params-file', str(rig), cwd=tmp_path)  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    report = json.loads((tmp_path / 'rep' / 'report.json').read_text())
+    # A pure mesh tone has kurtosis 1.5: above the file's thresholds, the rule fires.
+    assert [(a['name'], a['level']) for a in report['alerts']] == [
+        ('gerotor/backlash_impact', 'ERROR')
+    ]
+    assert report['alerts'][0]['start_s'] < 0.7
+    # The 720 Hz mesh line is now above the split: all of it in rms2.
+    accel = report['channels']['accel_x']
+    assert accel['rms2'] == pytest.approx(2.0 / 2**0.5, rel=0.02)
+    assert accel['rms1'] < 0.05
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text('/**/detector:\n  ros__parameters:\n    channel: 5\n')
+    done = _gerotor('replay', str(tmp_path / 'bag'), '--out', str(tmp_path / 'rep2'),
+                    '--params-file', str(bad), cwd=tmp_path)  # fmt: skip
+    assert done.returncode == 2 and "'channel'" in done.stderr and 'Traceback' not in done.stderr

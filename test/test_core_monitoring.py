@@ -1,0 +1,197 @@
+"""The one monitoring layer: block sequencer, processors and parameters from files."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from gerotor_ros.core.detect import Level
+from gerotor_ros.core.monitoring.processors import AlarmProcessor, BandProcessor
+from gerotor_ros.core.monitoring.sequencer import (
+    Block,
+    BlockSequencer,
+    Gap,
+    Rejected,
+    Segment,
+)
+from gerotor_ros.core.signal.bands import band_levels
+from gerotor_ros.core.stream import ChannelInfo, StreamInfo
+from gerotor_ros.specs import MonitoringParams, node_params
+
+FS = 51200.0
+T0 = 1_700_000_000 * 10**9
+NAMES = ['accel_x', 'tach']
+
+
+def _info(fs: float = FS, names=NAMES) -> StreamInfo:
+    return StreamInfo(fs, 1024, tuple(ChannelInfo(n, 'm/s^2') for n in names), 'file')
+
+
+def _stamp(index: int, fs: float = FS) -> int:
+    return T0 + round(index * 1e9 / fs)
+
+
+def _block(n: int = 1024, value: float = 1.0) -> np.ndarray:
+    return np.full((n, len(NAMES)), value, dtype=np.float32)
+
+
+def _kinds(events) -> list[str]:
+    return [type(e).__name__ for e in events]
+
+
+def test_stamps_map_to_sample_indices_and_a_late_block_is_a_gap_of_the_missing_samples():
+    seq = BlockSequencer()
+    assert _kinds(seq.add_info(_info())) == ['Segment']
+    (first,) = seq.add_block(_stamp(0), NAMES, _block())
+    assert isinstance(first, Block) and (first.index, first.stamp_ns) == (0, _stamp(0))
+    events = seq.add_block(_stamp(1024), NAMES, _block())
+    assert isinstance(events[0], Block) and events[0].index == 1024
+    events = seq.add_block(_stamp(4096), NAMES, _block())  # blocks 2 and 3 lost
+    assert events[0] == Gap(2048, 2048)
+    assert isinstance(events[1], Block) and events[1].index == 4096
+    assert (seq.blocks, seq.gaps, seq.missing_samples) == (3, 1, 2048)
+    assert seq.index_to_ns(4096) == _stamp(4096)
+
+
+def test_a_stamp_jitter_below_half_a_sample_is_no_gap():
+    seq = BlockSequencer()
+    seq.add_info(_info())
+    seq.add_block(_stamp(0), NAMES, _block())
+    events = seq.add_block(_stamp(1024) + 9_000, NAMES, _block())  # 9 us late: 0.46 sample
+    assert _kinds(events) == ['Block'] and events[0].index == 1024
+
+
+def test_out_of_order_duplicate_nan_and_foreign_blocks_are_rejected_with_their_kind():
+    seq = BlockSequencer()
+    seq.add_info(_info())
+    seq.add_block(_stamp(0), NAMES, _block())
+    seq.add_block(_stamp(1024), NAMES, _block())
+    (dup,) = seq.add_block(_stamp(1024), NAMES, _block())
+    assert isinstance(dup, Rejected) and dup.kind == 'out-of-order block'
+    bad = _block()
+    bad[3, 0] = np.nan
+    (nan,) = seq.add_block(_stamp(2048), NAMES, bad)
+    assert nan.kind == 'NaN/inf block' and '1 NaN/inf' in nan.reason
+    (foreign,) = seq.add_block(_stamp(2048), ['accel_y', 'tach'], _block())
+    assert foreign.kind == 'malformed block'
+    # The NaN block was dropped: the next good block starts after a gap of its length.
+    events = seq.add_block(_stamp(3072), NAMES, _block())
+    assert events[0] == Gap(2048, 1024)
+    assert seq.rejected == {'out-of-order block': 1, 'NaN/inf block': 1, 'malformed block': 1}
+
+
+def test_blocks_before_the_stream_description_are_held_then_released_in_order():
+    seq = BlockSequencer(hold_limit=3)
+    for k in range(3):
+        assert seq.add_block(_stamp(1024 * k), NAMES, _block(value=k)) == []
+    (dropped,) = seq.add_block(_stamp(3072), NAMES, _block(value=3))
+    assert dropped.kind == 'block before daq/info'
+    events = seq.add_info(_info())
+    assert _kinds(events) == ['Segment', 'Block', 'Block', 'Block']
+    assert [e.index for e in events[1:]] == [0, 1024, 2048]
+    assert [float(e.data[0, 0]) for e in events[1:]] == [0.0, 1.0, 2.0]
+    assert seq.rejected == {'block before daq/info': 1}
+
+
+def test_the_same_description_again_changes_nothing_and_a_new_one_starts_a_segment():
+    seq = BlockSequencer()
+    seq.add_info(_info())
+    seq.add_block(_stamp(0), NAMES, _block())
+    assert seq.add_info(_info()) == []  # a latched topic delivered twice
+    assert seq.add_block(_stamp(1024), NAMES, _block())[0].index == 1024
+    (segment,) = seq.add_info(_info(fs=25600.0))
+    assert isinstance(segment, Segment) and segment.number == 2
+    # Indices restart at the segment's first block, at its own rate.
+    events = seq.add_block(T0 + 10**9, NAMES, _block())
+    assert _kinds(events) == ['Block'] and events[0].index == 0
+    assert seq.add_block(T0 + 10**9 + round(1024 / 25600 * 1e9), NAMES, _block())[0].index == 1024
+
+
+def test_placing_lengths_only_gives_the_gaps_of_placing_the_blocks():
+    stamps = [0, 1024, 2048, 5120, 6144, 6144, 9000]
+    full, counted = BlockSequencer(), BlockSequencer()
+    full.add_info(_info())
+    counted.add_info(_info())
+    gaps_full, gaps_counted = [], []
+    for index in stamps:
+        gaps_full += [
+            e for e in full.add_block(_stamp(index), NAMES, _block()) if isinstance(e, Gap)
+        ]
+        gaps_counted += [e for e in counted.place(_stamp(index), 1024) if isinstance(e, Gap)]
+    assert gaps_full == gaps_counted == [Gap(3072, 2048), Gap(7168, 1832)]
+    assert full.rejected == counted.rejected == {'out-of-order block': 1}
+
+
+def test_band_processor_frames_equal_band_levels_of_the_whole_stream_and_are_alone_per_channel():
+    rng = np.random.default_rng(1)
+    names = ['accel_x', 'accel_y', 'mic', 'tach']
+    info = StreamInfo(FS, 1024, tuple(ChannelInfo(n, 'Pa' if n == 'mic' else 'm/s^2')
+                                      for n in names), 'file')  # fmt: skip
+    x = rng.standard_normal((int(FS), 4)).astype(np.float32)
+    params = node_params('band_rms')
+    together = BandProcessor(params, info)
+    alone = BandProcessor(params, info, channels=['accel_y'])
+    out, out_alone = [], []
+    sizes = rng.integers(100, 2500, 40)  # about 1 s of the 1 s stream: stop at its end
+    start = 0
+    for n in sizes:
+        n = min(int(n), x.shape[0] - start)
+        out += together.add_block(start, x[start : start + n])
+        out_alone += alone.add_block(start, x[start : start + n])
+        start += int(n)
+    frame = together.frame
+    accel_y = [o for o in out if o.channel == 'accel_y']
+    assert len(accel_y) == len(out_alone) == start // frame
+    for a, b in zip(accel_y, out_alone):
+        assert a.values == b.values  # the same numbers whichever channels share the frame
+    bands = together.bands
+    for o in accel_y[:3]:
+        ref = band_levels(x[o.start_index : o.start_index + frame, 1].astype(float), FS, bands)
+        assert o.values['rms_overall'] == pytest.approx(ref.values['overall'][0], rel=1e-12)
+        assert o.values['rms2'] == pytest.approx(ref.values['rms2'][0], rel=1e-12)
+    mic = next(o for o in out if o.channel == 'mic')
+    assert 'dba' in mic.values and together.topic_names('mic')[-1] == 'dba'
+    assert together.topic_names('accel_x')[:3] == ['rms_overall_m_s2', 'rms1_m_s2', 'rms2_m_s2']
+    assert 'tach' not in together.channels
+
+
+def test_sensor_checks_on_joined_blocks_decide_as_block_by_block():
+    info = _info(names=['accel_x', 'accel_y'])
+    params = dict(node_params('detector'), clip_level=4.0)
+    rng = np.random.default_rng(2)
+    blocks = [rng.standard_normal((256, 2)).astype(np.float32) for _ in range(12)]
+    for k in (3, 4, 5, 6):
+        blocks[k][:, 0] = 0.25  # accel_x flat for four blocks
+    for k in (8, 9, 10):
+        blocks[k][:20, 1] = 4.0  # accel_y clipped for three blocks
+    one = AlarmProcessor(params, info)
+    joined = AlarmProcessor(params, info)
+    singles = [(k, c) for k, b in enumerate(blocks) for c in one.add_block(b)]
+    batched = joined.add_blocks(np.concatenate(blocks), 256)
+    assert [(k, c.channel, c.level) for k, c in singles] == [
+        (k, c.channel, c.level) for k, c in batched
+    ]
+    assert [(c.channel, c.level) for _, c in singles] == [
+        ('accel_x', Level.ERROR), ('accel_x', Level.OK), ('accel_y', Level.ERROR),
+        ('accel_y', Level.OK),
+    ]  # fmt: skip
+    assert 'flat line' in singles[0][1].reason and 'clipping' in singles[2][1].reason
+
+
+def test_monitoring_params_read_the_nodes_sections_of_several_files_later_files_winning(tmp_path):
+    first = tmp_path / 'rig.yaml'
+    first.write_text(
+        '/**/tsa:\n  ros__parameters:\n    channels: [accel_z]\n    teeth: [23, 40, 30]\n'
+        '/**/detector:\n  ros__parameters:\n    cavitation: {alert: 2.0, danger: 4.0}\n'
+        '/**/sim_rig:\n  ros__parameters:\n    input_speed_rpm: 900.0\n'
+    )
+    second = tmp_path / 'override.yaml'
+    second.write_text('/**/tsa:\n  ros__parameters:\n    channels: [accel_x]\n')
+    params = MonitoringParams.from_files([first, second])
+    assert params.tsa['channels'] == ['accel_x'] and params.tsa['teeth'] == [23, 40, 30]
+    assert params.detector['cavitation.alert'] == 2.0
+    assert params.band_rms == node_params('band_rms')
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text('/**/tsa:\n  ros__parameters:\n    frame_s: -1.0\n')
+    with pytest.raises(ValueError, match="'frame_s'"):
+        MonitoringParams.from_files([bad])
