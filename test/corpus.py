@@ -244,3 +244,29 @@ def corpus(quick: bool = False) -> list[Case]:
     if quick:
         cases = cases[::3]
     return cases
+
+
+def judge(case: Case, alerts: list[dict]) -> tuple[bool, dict[str, float], str]:
+    """Judge the replay alerts of a case by the rule of the evaluation.
+
+    Right when every expected alert starts no earlier than 0.5 s before the fault's onset
+    and no later than 3 s after it, and no other alert rises at any time. Returns (right,
+    delay of each expected alert in s, what was wrong).
+    """
+    first: dict[str, float] = {}
+    for a in alerts:
+        if a['level'] in ('WARN', 'ERROR'):
+            first.setdefault(a['name'], a['start_s'])
+    wrong = []
+    delays = {}
+    for name in sorted(case.expected):
+        if name not in first:
+            wrong.append(f'{name} missing')
+            continue
+        delay = first[name] - case.onset_s
+        delays[name] = delay
+        if not -0.5 <= delay <= 3.0:
+            wrong.append(f'{name} at {first[name]:.2f} s (delay {delay:+.2f} s)')
+    for name in sorted(set(first) - case.expected):
+        wrong.append(f'false {name} at {first[name]:.2f} s')
+    return not wrong, delays, '; '.join(wrong)

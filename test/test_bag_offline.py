@@ -170,7 +170,7 @@ def test_replay_takes_the_nodes_parameter_files_and_they_change_the_analysis(tmp
     rig = tmp_path / 'rig.yaml'
     rig.write_text(
         '/**/detector:\n  ros__parameters:\n'
-        '    backlash_impact: {alert: 1.0, danger: 1.2, enter_delay_s: 0.0}\n'
+        '    backlash_impact: {indicator: kurtosis, alert: 1.0, danger: 1.2, enter_delay_s: 0.0}\n'
         '/**/band_rms:\n  ros__parameters:\n    band_split_hz: 500.0\n'
         '/**/sim_rig:\n  ros__parameters:\n    input_speed_rpm: 900.0\n'
     )

@@ -269,7 +269,7 @@ def test_detector_services_acknowledge_a_latched_alarm_and_relearn(launch, ros_c
     def send(t, kurtosis):
         # Frames keep the detector's data fresh (not STALE); the features drive the rule.
         frames.publish(frames_message(noise, ['accel_x'], round(t * 1e9), 'rig'))
-        msg = JointState(name=['speed_rpm', 'kurtosis'], position=[700.0, kurtosis])
+        msg = JointState(name=['speed_rpm', 'hf_impact_index'], position=[700.0, kurtosis])
         msg.header.stamp = ns_to_stamp(round(t * 1e9))
         features.publish(msg)
         ros_client.spin_for(0.05)
@@ -277,13 +277,13 @@ def test_detector_services_acknowledge_a_latched_alarm_and_relearn(launch, ros_c
     for k in range(3):  # data flowing before the first features, as in a running rig
         frames.publish(frames_message(noise, ['accel_x'], round(k * 1024 * 1e9 / FS), 'rig'))
     ros_client.spin_for(0.3)
-    send(0.0, 12.0)
-    send(0.3, 12.0)
+    send(0.0, 1.2)
+    send(0.3, 1.2)
     assert ros_client.spin_until(
         lambda: 'ERROR' in [lv for lv, _ in watcher.changes('gerotor/backlash_impact')]
     )
     for k in range(10):
-        send(1.0 + 0.3 * k, 2.0)  # back to normal: the latched alarm stays
+        send(1.0 + 0.3 * k, 0.01)  # back to normal: the latched alarm stays
     assert [lv for lv, _ in watcher.changes('gerotor/backlash_impact')][-1] == 'ERROR'
     future = ack.call_async(Trigger.Request())
     assert ros_client.spin_until(future.done)

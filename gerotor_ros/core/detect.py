@@ -218,20 +218,33 @@ class AlarmRule:
 
 @dataclass
 class SensorCheck:
-    """Sensor fault detection of one channel: flat line, clipping (levels from samples).
+    """Sensor fault detection of one channel from per-block statistics (any sensor gain).
+
+    A block is bad when it is flat (peak-to-peak below ``flat_threshold``, or below
+    ``flat_ratio`` times the channel's typical peak-to-peak: a cable off leaves only the
+    converter's noise), clipped (more than ``clip_fraction`` of its samples at or beyond
+    ``clip_level``, or more than ``stuck_fraction`` of its samples exactly at the block's
+    extreme values: flat tops at whatever level the clipping happened), or physically
+    impossible (a peak above ``max_level``: a wrong unit or sensitivity).
 
     Parameters
     ----------
     name : str
         Channel name.
     flat_threshold : float
-        A block whose peak-to-peak is below this (channel units) is flat.
+        Absolute peak-to-peak (channel units) below which a block is flat.
     clip_level : float
         Absolute value at or above which a sample counts as clipped.
     clip_fraction : float
-        Fraction of clipped samples in a block that makes it a fault.
+        Fraction of clipped samples in a block that makes it bad.
     blocks_to_fault : int
         Consecutive bad blocks before the channel is declared faulty.
+    flat_ratio : float
+        Peak-to-peak relative to the channel's typical one below which a block is flat.
+    stuck_fraction : float
+        Fraction of samples at the block's maximum or minimum that means flat tops.
+    max_level : float
+        Largest physically possible absolute value (channel units).
     """
 
     name: str
@@ -239,39 +252,84 @@ class SensorCheck:
     clip_level: float = 1e9
     clip_fraction: float = 1e-3
     blocks_to_fault: int = 3
+    flat_ratio: float = 1e-3
+    stuck_fraction: float = 0.02
+    max_level: float = math.inf
     bad_blocks: int = 0
     reason: str = ''
+    typical_ptp: float = math.nan
 
     def update(self, block: NDArray[np.floating]) -> Level:
         """Return ERROR once ``blocks_to_fault`` bad blocks in a row were seen, else OK."""
-        x = np.asarray(block, dtype=np.float64).reshape(-1, 1)
-        ptp, clipped = block_sensor_stats(x, self.clip_level)
-        return self.update_stats(float(ptp[0]), float(clipped[0]))
+        x = np.asarray(block, dtype=np.float64).reshape(1, -1, 1)
+        stats = block_sensor_stats(x, self.clip_level)
+        return self.update_stats(*(float(s[0, 0]) for s in stats))
 
-    def update_stats(self, peak_to_peak: float, clipped: float) -> Level:
-        """As :meth:`update`, from a block's peak-to-peak and clipped fraction."""
-        if peak_to_peak < self.flat_threshold:
+    def update_stats(
+        self, peak_to_peak: float, clipped: float, stuck: float = 0.0, peak: float = 0.0
+    ) -> Level:
+        """As :meth:`update`, from a block's statistics (see :func:`block_sensor_stats`)."""
+        typical = self.typical_ptp
+        if peak_to_peak < self.flat_threshold or peak_to_peak < self.flat_ratio * typical:
             self.bad_blocks += 1
-            self.reason = f'flat line (peak-to-peak {peak_to_peak:.3g})'
+            self.reason = f'flat line (peak-to-peak {peak_to_peak:.3g}, typical {typical:.3g})'
+        elif peak > self.max_level:
+            self.bad_blocks += 1
+            self.reason = (
+                f'physically impossible level (peak {peak:.3g} > {self.max_level:g}): '
+                'check the unit and sensitivity'
+            )
         elif clipped > self.clip_fraction:
             self.bad_blocks += 1
             self.reason = f'clipping ({100 * clipped:.2g} % of samples at +-{self.clip_level:g})'
+        elif stuck > self.stuck_fraction:
+            self.bad_blocks += 1
+            self.reason = f'clipping (flat tops: {100 * stuck:.2g} % of samples at the extremes)'
         else:
             self.bad_blocks = 0
             self.reason = ''
+            # The typical level follows good blocks only (slowly: a run-up is not a fault).
+            if math.isfinite(typical):
+                self.typical_ptp = typical + 0.05 * (peak_to_peak - typical)
+            else:
+                self.typical_ptp = peak_to_peak
+        return Level.ERROR if self.bad_blocks >= self.blocks_to_fault else Level.OK
+
+    def mark_bad(self, reason: str) -> Level:
+        """Count a block that could not be checked (NaN/inf samples) as bad."""
+        self.bad_blocks += 1
+        self.reason = reason
         return Level.ERROR if self.bad_blocks >= self.blocks_to_fault else Level.OK
 
 
 def block_sensor_stats(
-    block: NDArray[np.floating], clip_level: float
-) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Return per column of ``block`` (n, channels) the peak-to-peak and clipped fraction.
+    blocks: NDArray[np.floating], clip_level: float
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """Return per block and column of ``blocks`` (B, n, channels) the sensor statistics.
 
-    An empty block reads as flat (peak-to-peak 0) and unclipped.
+    Returns
+    -------
+    ptp, clipped, stuck, peak : ndarray, shape (B, channels)
+        Peak-to-peak; fraction of samples with ``|x| >= clip_level``; fraction of samples
+        exactly at the block's maximum or minimum (flat tops; 2/n for a normal signal);
+        largest absolute value. An empty block reads as flat.
     """
-    x = np.asarray(block)
-    if x.shape[0] == 0:
-        return np.zeros(x.shape[1]), np.zeros(x.shape[1])
-    ptp = np.asarray(x.max(axis=0) - x.min(axis=0), dtype=np.float64)
-    clipped = np.count_nonzero(np.abs(x) >= clip_level, axis=0) / x.shape[0]
-    return ptp, np.asarray(clipped, dtype=np.float64)
+    x = np.asarray(blocks)
+    b, n, c = x.shape
+    if n == 0:
+        zero = np.zeros((b, c))
+        return zero, zero, zero, zero
+    high = x.max(axis=1)
+    low = x.min(axis=1)
+    ptp = np.asarray(high - low, dtype=np.float64)
+    clipped = np.count_nonzero(np.abs(x) >= clip_level, axis=1) / n
+    at_extreme = np.count_nonzero(x == high[:, None, :], axis=1) + np.count_nonzero(
+        x == low[:, None, :], axis=1
+    )
+    peak = np.maximum(np.abs(high), np.abs(low)).astype(np.float64)
+    return (
+        ptp,
+        np.asarray(clipped, dtype=np.float64),
+        np.asarray(at_extreme / n, dtype=np.float64),
+        peak,
+    )

@@ -18,6 +18,7 @@ from gerotor_ros.core.errors import SignalError
 from gerotor_ros.core.monitor_config import MonitorConfig
 from gerotor_ros.core.signal import indicators as ind
 from gerotor_ros.core.signal.bands import hann_power_from_rfft
+from gerotor_ros.core.signal.hf_sync import band_signal, high_band_indicators
 from gerotor_ros.core.signal.order import (
     AngleClock,
     FilteredSamples,
@@ -177,7 +178,15 @@ class ChannelMonitor:
             t0, t1 = start / self.fs, (start + data.size) / self.fs
             clock = self.angle.clock
             have_speed = clock.t.size >= 2 and clock.t[-1] >= t1
-            if not have_speed and self.index / self.fs - t1 < 3.0:
+            # The angle must be final over the whole frame (the clock answers t(theta) only
+            # two knots ahead), so the frame's features never depend on how the stream was
+            # cut into blocks.
+            final = (
+                have_speed
+                and clock.t.size >= 4
+                and clock.valid_until >= float(np.interp(t1, clock.t, clock.theta))
+            )
+            if not final and self.index / self.fs - t1 < 3.0:
                 break  # wait for the pulses that cover this frame (up to 3 s)
             self._pending_frames.pop(0)
             out.append(
@@ -214,6 +223,14 @@ class ChannelMonitor:
             # the channel) and its ratio to the envelope floor.
             values['envelope_pump_line'] = line_amplitude(ef, espec, f_p)
             values['envelope_pump_ratio'] = line_to_floor(ef, espec, f_p)
+            # Repeating (impacts) versus random (bubble collapses) high-band content.
+            band = band_signal(spectrum, data.size, self.fs, c.envelope_band_hz)
+            values.update(
+                high_band_indicators(
+                    band, self.fs, start / self.fs, self.angle.clock, c.teeth[0] / c.teeth[2],
+                    c.rotor_lobes, c.teeth[2],
+                )
+            )  # fmt: skip
         return FrameFeatures(start, speed, values)
 
     def _tsa_features(
@@ -277,10 +294,11 @@ class ChannelMonitor:
         if None not in keep:  # every shaft has consumed a revolution: trim what none needs
             self._filtered.drop_before(min(k for k in keep if k is not None))
         # Frames waiting for their speed, and the frame being filled, need the knots from
-        # the one before their start (the speed is measured over the whole frame).
+        # two before their start: the speed is measured over the whole frame, and the angle
+        # at the frame's start needs the knot before the segment that holds it.
         first_needed = self._pending_frames[0][0] if self._pending_frames else self._buffer_start
         if clock.theta.size:
-            k = int(np.searchsorted(clock.t, first_needed / self.fs)) - 1
+            k = int(np.searchsorted(clock.t, first_needed / self.fs)) - 2
             lowest = min(lowest, float(clock.theta[max(k, 0)]))
         if math.isfinite(lowest):
             self.angle.release(self, lowest)

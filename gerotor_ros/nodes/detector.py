@@ -17,7 +17,7 @@ from std_srvs.srv import Trigger
 
 from gerotor_ros.core.detect import Level, Transition
 from gerotor_ros.core.monitoring.processors import AlarmProcessor, SensorChange
-from gerotor_ros.core.monitoring.sequencer import Block
+from gerotor_ros.core.monitoring.sequencer import Block, Rejected
 from gerotor_ros.core.stream import StreamInfo
 from gerotor_ros.ros import qos
 from gerotor_ros.ros.frames import stamp_to_ns
@@ -47,7 +47,9 @@ class DetectorNode(GerotorNode):
         self.create_subscription(
             JointState, f'monitor/{p["channel"]}', self._on_features, qos.STREAM
         )
-        self.input = StreamInput(self, self._on_segment, self._on_block, lambda gap: None)
+        self.input = StreamInput(
+            self, self._on_segment, self._on_block, lambda gap: None, self._on_rejected
+        )
         self.last_frames: Time | None = None
         self.last_features: Time | None = None
         self._state = 'waiting'
@@ -63,9 +65,22 @@ class DetectorNode(GerotorNode):
         self.last_frames = self.get_clock().now()
         if self._state != 'live':
             self._state = 'live'
+        fault_before = self.alarms.channel_fault
         changes = self.alarms.add_block(block.data)
         if changes:
-            self._announce([self._sensor_status(c.channel, c) for c in changes])
+            statuses = [self._sensor_status(c.channel, c) for c in changes]
+            if (self.alarms.channel_fault is None) != (fault_before is None):
+                # The process alarms depend on that channel: they go STALE with the reason
+                # (or come back), said with the sensor's change.
+                statuses += [self._rule_status(name) for name in self.alarms.rules]
+            self._announce(statuses)
+
+    def _on_rejected(self, rejected: Rejected) -> None:
+        # A block dropped for NaN/inf samples is a bad block of those channels' sensors.
+        if rejected.channels:
+            changes = self.alarms.add_bad_block(rejected.channels, 'NaN/inf samples')
+            if changes:
+                self._announce([self._sensor_status(c.channel, c) for c in changes])
 
     def _on_features(self, msg: JointState) -> None:
         self.last_features = self.get_clock().now()
@@ -92,6 +107,9 @@ class DetectorNode(GerotorNode):
         if change is None and state != 'live':
             message = {'waiting': 'no data yet', 'stale': 'no data', 'ended': 'end of stream'}
             return self.status(rule.config.name, 'STALE', message[state], values)
+        fault = self.alarms.channel_fault
+        if fault is not None and change is None:
+            return self.status(rule.config.name, 'STALE', fault, values)
         values['speed_rpm'] = self.alarms.speed_rpm
         if change is not None:
             values['data_time_s'] = f'{change.time_s:.6f}'  # stamp time of the change

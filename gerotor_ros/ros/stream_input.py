@@ -42,6 +42,8 @@ class StreamInput:
         Called with each :class:`Block` (stream index, stamp, samples).
     on_gap : callable
         Called with each :class:`Gap` before the block after it.
+    on_rejected : callable, optional
+        Called with each :class:`Rejected` message after it was reported on the node.
     """
 
     def __init__(
@@ -50,8 +52,10 @@ class StreamInput:
         on_segment: Callable[[StreamInfo], None],
         on_block: Callable[[Block], None],
         on_gap: Callable[[Gap], None],
+        on_rejected: Callable[[Rejected], None] | None = None,
     ) -> None:
         self._node = node
+        self._on_rejected = on_rejected
         self._on_segment = on_segment
         self._on_block = on_block
         self._on_gap = on_gap
@@ -113,3 +117,5 @@ class StreamInput:
                 self._on_segment(event.info)
             elif isinstance(event, Rejected):
                 self._node.report_error(event.reason, event.kind)
+                if self._on_rejected is not None:
+                    self._on_rejected(event)

@@ -46,12 +46,16 @@ def monitor_config(values: dict[str, Any], info: StreamInfo) -> MonitorConfig:
 
 RULES = ('cavitation', 'backlash_impact')
 _DEFAULTS: dict[str, dict[str, Any]] = {
-    # Bubble collapses are chamber-locked: the f_p line of the 3-8 kHz envelope (m/s^2).
+    # Bubble collapses are random and never repeat, but follow the pump chambers: the
+    # chamber-cycle modulation of the high band's non-repeating energy (README, "detector").
     'cavitation': dict(
-        indicator='envelope_pump_line', unit='m_s2', alert=110.0, danger=220.0, min_speed=1500.0
+        indicator='hf_cavitation_index', unit='', alert=0.12, danger=0.3, min_speed=0.0
     ),
-    # Backlash impacts make the housing signal impulsive: frame kurtosis (3 for Gaussian).
-    'backlash_impact': dict(indicator='kurtosis', unit='', alert=5.0, danger=9.0, min_speed=0.0),
+    # Contact loss and re-entry repeat at the same shaft angle every torque cycle: the
+    # chamber-cycle modulation of the high band's repeating energy.
+    'backlash_impact': dict(
+        indicator='hf_impact_index', unit='', alert=0.08, danger=0.2, min_speed=0.0
+    ),
 }
 
 
@@ -78,6 +82,10 @@ DETECTOR_SPECS = ParamSet(
         ParamSpec('flat_threshold', 1e-6, '', 'Peak-to-peak below which a block is a flat line (channel units)', 0.0, 1e9),
         ParamSpec('clip_level', 1e6, '', 'Absolute value at which a sample counts as clipped (channel units)', 0.0, 1e12),
         ParamSpec('fault_blocks', 3, '', 'Consecutive bad blocks before a sensor fault', 1, 100000),
+        ParamSpec('flat_ratio', 1e-3, '', "Peak-to-peak below this times the channel's typical one is a flat line", 0.0, 1.0),
+        ParamSpec('stuck_fraction', 0.02, '', 'Fraction of samples exactly at the block extremes that means clipping (flat tops)', 0.0, 1.0),
+        ParamSpec('max_accel_m_s2', 5e5, 'm/s^2', 'Largest possible housing acceleration; above it the unit or sensitivity is wrong', 1.0, 1e12),
+        ParamSpec('max_sound_pa', 2e4, 'Pa', 'Largest possible sound pressure (180 dB); above it the unit or sensitivity is wrong', 1e-3, 1e12),
         *[spec for rule in RULES for spec in _rule_specs(rule)],
     ]
 )  # fmt: skip

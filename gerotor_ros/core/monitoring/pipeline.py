@@ -266,6 +266,11 @@ class MonitoringPipeline:
                 self._segment(event.info)
             elif isinstance(event, Rejected):
                 self._problem(event.kind, event.reason)
+                if event.channels and self.alarms is not None and self.end_ns is not None:
+                    self._flush()
+                    for change in self.alarms.add_bad_block(event.channels, 'NaN/inf samples'):
+                        name = f'gerotor/sensor/{change.channel}'
+                        self._alert(name, change.level, self.end_ns)
 
     def _segment(self, info: StreamInfo) -> None:
         p = self.params
@@ -369,6 +374,12 @@ class MonitoringPipeline:
 
     def _alert(self, name: str, level: Level, stamp_ns: int) -> None:
         t = self._rel_s(stamp_ns)
+        if name.startswith('gerotor/sensor/') and level >= Level.ERROR and self.alarms:
+            channel = name.rsplit('/', 1)[1]
+            self._problem(
+                'sensor fault',
+                f'sensor fault on {channel} from {t:.2f} s: {self.alarms.sensors[channel].reason}',
+            )
         open_alert = self._open_alerts.pop(name, None)
         if open_alert is not None:
             open_alert['end_s'] = t

@@ -25,7 +25,13 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
-from gerotor_ros.core.detect import AlarmRule, Level, SensorCheck, Transition
+from gerotor_ros.core.detect import (
+    AlarmRule,
+    Level,
+    SensorCheck,
+    Transition,
+    block_sensor_stats,
+)
 from gerotor_ros.core.params import split_list
 from gerotor_ros.core.signal.bands import Band, BandRmsTracker
 from gerotor_ros.core.stream import StreamInfo
@@ -279,6 +285,15 @@ class BandProcessor:
         return out
 
 
+def max_level(params: Params, unit: str) -> float:
+    """Return the largest physically possible value of a channel in ``unit``."""
+    if unit == 'm/s^2':
+        return float(params['max_accel_m_s2'])
+    if unit == 'Pa':
+        return float(params['max_sound_pa'])
+    return math.inf
+
+
 @dataclass(frozen=True)
 class SensorChange:
     """A channel's sensor check changed level (``reason`` says why)."""
@@ -317,7 +332,13 @@ class AlarmProcessor:
         p = self.params
         self.sensors = {
             c.name: SensorCheck(
-                c.name, p['flat_threshold'], p['clip_level'], blocks_to_fault=p['fault_blocks']
+                c.name,
+                p['flat_threshold'],
+                p['clip_level'],
+                blocks_to_fault=p['fault_blocks'],
+                flat_ratio=p['flat_ratio'],
+                stuck_fraction=p['stuck_fraction'],
+                max_level=max_level(p, c.unit),
             )
             for c in info.channels
             if c.name != 'tach'
@@ -341,6 +362,8 @@ class AlarmProcessor:
         ``stamp_ns`` is the stamp of the frame's first sample; rules run on data time.
         """
         self.speed_rpm = float(values.get('speed_rpm', math.nan))
+        if self.channel_fault is not None:
+            return []  # features of a faulty sensor judge nothing (the statuses say STALE)
         t = stamp_ns * 1e-9
         changes = []
         for rule in self.rules.values():
@@ -370,18 +393,42 @@ class AlarmProcessor:
         if blocks * block_size != columns.shape[0]:
             raise ValueError(f'{columns.shape[0]} samples are not whole blocks of {block_size}')
         shaped = columns.reshape(blocks, block_size, len(self._columns))
-        ptp = (shaped.max(axis=1) - shaped.min(axis=1)).astype(np.float64)
-        clip = self.params['clip_level']
-        clipped = np.count_nonzero(np.abs(shaped) >= clip, axis=1) / block_size
+        ptp, clipped, stuck, peak = block_sensor_stats(shaped, self.params['clip_level'])
         changes = []
         checks = list(self.sensors.items())
         for b in range(blocks):
             for k, (name, check) in enumerate(checks):
-                level = check.update_stats(float(ptp[b, k]), float(clipped[b, k]))
-                if level != self.sensor_level[name]:
-                    self.sensor_level[name] = level
-                    changes.append((b, SensorChange(name, level, check.reason, check.bad_blocks)))
+                level = check.update_stats(
+                    float(ptp[b, k]), float(clipped[b, k]), float(stuck[b, k]), float(peak[b, k])
+                )
+                change = self._changed(name, level)
+                if change is not None:
+                    changes.append((b, change))
         return changes
+
+    def add_bad_block(self, channels: Sequence[str], reason: str) -> list[SensorChange]:
+        """Count a block of ``channels`` that was dropped unchecked (NaN/inf samples)."""
+        changes = []
+        for name in channels:
+            if name in self.sensors:
+                change = self._changed(name, self.sensors[name].mark_bad(reason))
+                if change is not None:
+                    changes.append(change)
+        return changes
+
+    def _changed(self, name: str, level: Level) -> SensorChange | None:
+        if level == self.sensor_level[name]:
+            return None
+        self.sensor_level[name] = level
+        check = self.sensors[name]
+        return SensorChange(name, level, check.reason, check.bad_blocks)
+
+    @property
+    def channel_fault(self) -> str | None:
+        """Return why the detector channel's sensor is faulty, or None when it is fine."""
+        if self.sensor_level.get(self.channel, Level.OK) >= Level.ERROR:
+            return f'sensor fault on {self.channel}: {self.sensors[self.channel].reason}'
+        return None
 
     def acknowledge(self) -> list[Transition]:
         """Reset latched alarms to what the values now justify."""

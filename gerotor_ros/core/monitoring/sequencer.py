@@ -58,10 +58,14 @@ class Block:
 
 @dataclass(frozen=True)
 class Rejected:
-    """A message that was not used, with the kind (a short counter name) and why."""
+    """A message that was not used, with the kind (a short counter name) and why.
+
+    ``channels`` names the channels at fault when only some are (NaN/inf samples).
+    """
 
     kind: str
     reason: str
+    channels: tuple[str, ...] = ()
 
 
 Event = Segment | Gap | Block | Rejected
@@ -171,11 +175,17 @@ class BlockSequencer:
         if data.ndim != 2 or data.shape[0] == 0:
             return [self._reject('malformed block', f'block of shape {data.shape} has no samples')]
         if not np.isfinite(data).all():
-            bad = int(np.count_nonzero(~np.isfinite(data)))
+            finite = np.isfinite(data)
+            bad = int(np.count_nonzero(~finite))
+            column_ok = np.asarray(finite.all(axis=0)).tolist()
+            channels = tuple(n for n, ok in zip(names, column_ok) if not ok)
             # Dropped whole: the next block then opens a gap, and tracking restarts there.
             return [
                 self._reject(
-                    'NaN/inf block', f'block at {stamp_ns} ns dropped: {bad} NaN/inf samples'
+                    'NaN/inf block',
+                    f'block at {stamp_ns} ns dropped: {bad} NaN/inf samples in '
+                    f'{", ".join(channels)}',
+                    channels,
                 )
             ]
         return self.place(stamp_ns, data)
@@ -216,7 +226,7 @@ class BlockSequencer:
             raise SignalError('no daq/info yet: no stamp to convert')
         return self.clock.index_to_ns(index)
 
-    def _reject(self, kind: str, reason: str) -> Rejected:
+    def _reject(self, kind: str, reason: str, channels: tuple[str, ...] = ()) -> Rejected:
         self.rejected[kind] = self.rejected.get(kind, 0) + 1
         self.last_rejection = reason
-        return Rejected(kind, reason)
+        return Rejected(kind, reason, channels)
