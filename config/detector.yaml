@@ -6,13 +6,16 @@
     flat_threshold: 1.0e-06
     clip_level: 1000000.0
     fault_blocks: 3
+    baseline_file: ''
     flat_ratio: 0.001
     stuck_fraction: 0.02
     max_accel_m_s2: 500000.0
     max_sound_pa: 20000.0
     cavitation: {indicator: hf_cavitation_index, alert: 0.12, danger: 0.3, hysteresis: 0.2,
       enter_delay_s: 0.6, leave_delay_s: 2.0, min_speed_rpm: 0.0, max_speed_rpm: 100000.0,
-      latch: false, baseline_s: 0.0}
+      latch: false, baseline_s: 0.0,
+      baseline_alert: 2.0, baseline_danger: 4.0}
     backlash_impact: {indicator: hf_impact_index, alert: 0.08, danger: 0.2, hysteresis: 0.2,
       enter_delay_s: 0.6, leave_delay_s: 2.0, min_speed_rpm: 0.0, max_speed_rpm: 100000.0,
-      latch: false, baseline_s: 0.0}
+      latch: false, baseline_s: 0.0,
+      baseline_alert: 2.0, baseline_danger: 4.0}

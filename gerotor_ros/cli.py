@@ -144,6 +144,8 @@ def _cmd_replay(args: argparse.Namespace) -> int:
         print(f'error: --jobs must be at least 1, got {args.jobs}', file=sys.stderr)
         return 2
     params = MonitoringParams.from_files(args.params_file or [])
+    if args.baseline:
+        params = params.with_detector(baseline_file=str(Path(args.baseline).resolve()))
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         print(f'gerotor: error: --out {out} exists and is not a directory', file=sys.stderr)
@@ -163,6 +165,42 @@ def _cmd_replay(args: argparse.Namespace) -> int:
     for problem in document['problems']:
         print(f'warning: {problem}', file=sys.stderr)
     print(f'report: {page} (+ report.json, spectra.png, tsa.png, timeline.png)')
+    return 0
+
+
+def _cmd_baseline(args: argparse.Namespace) -> int:
+    from gerotor_ros.bag.replay import replay_bag
+    from gerotor_ros.core.monitoring.baseline import BaselineLearner
+    from gerotor_ros.specs import MonitoringParams
+
+    params = MonitoringParams.from_files(args.params_file or [])
+    channel = params.detector['channel']
+    learner = BaselineLearner(channel, args.bin_rpm)
+    out = Path(args.out)
+    if out.is_dir():
+        print(f'gerotor: error: --out {out} is a directory', file=sys.stderr)
+        return 2
+    for bag in args.bags:
+        result, contents = replay_bag(Path(bag), keep_frames=True, params=params)
+        frames = [v for c, _, v in result.frames if c == channel]
+        for values in frames:
+            learner.add(values.get('speed_rpm', float('nan')), values)
+        raised = sorted({a['name'] for a in result.alerts})
+        note = f'; alerts {", ".join(raised)}: is it healthy?' if raised else ''
+        print(f'{bag}: {len(frames)} frames of {channel}{note}', file=sys.stderr)
+        learner.sources.append(str(bag))
+    if not learner.stats:
+        print(
+            f'gerotor: error: no frame of {channel} with a speed in {args.bags}', file=sys.stderr
+        )
+        return 2
+    learner.write(out)
+    speeds = sorted({k for bins in learner.stats.values() for k in bins})
+    print(
+        f'baseline: {out} ({len(learner.stats)} indicators, '
+        f'{speeds[0] * args.bin_rpm:g}-{(speeds[-1] + 1) * args.bin_rpm:g} rpm in '
+        f'{len(speeds)} bins of {args.bin_rpm:g} rpm)'
+    )
     return 0
 
 
@@ -254,6 +292,24 @@ def build_parser() -> argparse.ArgumentParser:
         help='ROS 2 parameter file of the monitors (/**/tsa:, /**/band_rms:, /**/detector:); '
         'repeatable, later files win, as for the nodes',
     )
+    replay.add_argument(
+        '--baseline',
+        metavar='FILE',
+        help='healthy levels from gerotor baseline (relative thresholds)',
+    )
+
+    baseline = sub.add_parser(
+        'baseline', help='learn healthy levels per speed band from healthy bags'
+    )
+    baseline.add_argument('bags', nargs='+', metavar='BAG')
+    baseline.add_argument('--out', required=True, help='baseline YAML file to write')
+    baseline.add_argument(
+        '--bin-rpm', type=float, default=100.0, help='width of the speed bins (rpm, 100)'
+    )
+    baseline.add_argument(
+        '--params-file', action='append', metavar='YAML', help="the monitors' parameter files"
+    )
+    baseline.set_defaults(func=_cmd_baseline)
     replay.set_defaults(func=_cmd_replay)
     return parser
 

@@ -57,3 +57,35 @@ def test_clipping_at_a_third_of_the_peak_is_found_at_any_gain(tmp_path):
         assert alert['name'] == 'gerotor/sensor/accel_x' and alert['level'] == 'ERROR'
         assert abs(alert['start_s'] - case.onset_s) < 0.2
         assert any('flat tops' in p for p in result.problems)
+
+
+def test_a_baseline_learned_from_healthy_bags_sets_relative_thresholds(tmp_path):
+    import json
+    import subprocess
+
+    import yaml
+    from conftest import BIN
+
+    healthy = [write_case(Case('healthy', rpm, seed=s), tmp_path / f'h{s}')
+               for s, rpm in ((1, 1950.0), (2, 2150.0))]  # fmt: skip
+    baseline = tmp_path / 'baseline.yaml'
+    done = subprocess.run([str(BIN / 'gerotor'), 'baseline', *map(str, healthy), '--out', str(baseline)],
+                          capture_output=True, text=True)  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    document = yaml.safe_load(baseline.read_text())
+    bins = {r['rpm_low'] for r in document['indicators']['hf_cavitation_index']}
+    assert bins == {1900.0, 2100.0} and document['channel'] == 'accel_x'
+    for label, seed, expected in (('healthy', 3, []), ('cavitation', 4, ['gerotor/cavitation'])):
+        bag = write_case(Case(label, 2000.0, seed=seed, gain=20.0), tmp_path / label)
+        out = tmp_path / f'rep_{label}'
+        done = subprocess.run([str(BIN / 'gerotor'), 'replay', str(bag), '--out', str(out),
+                               '--model-seconds', '0', '--baseline', str(baseline)],
+                              capture_output=True, text=True)  # fmt: skip
+        assert done.returncode == 0, done.stderr
+        report = json.loads((out / 'report.json').read_text())
+        assert sorted({a['name'] for a in report['alerts']}) == expected, report['alerts']
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text('format: something else\n')
+    done = subprocess.run([str(BIN / 'gerotor'), 'replay', str(healthy[0]), '--out', str(tmp_path / 'x'),
+                           '--baseline', str(bad)], capture_output=True, text=True)  # fmt: skip
+    assert done.returncode == 2 and 'not a baseline file' in done.stderr

@@ -195,3 +195,29 @@ def test_monitoring_params_read_the_nodes_sections_of_several_files_later_files_
     bad.write_text('/**/tsa:\n  ros__parameters:\n    frame_s: -1.0\n')
     with pytest.raises(ValueError, match="'frame_s'"):
         MonitoringParams.from_files([bad])
+
+
+def test_a_baseline_file_holds_the_healthy_statistics_and_rules_judge_ratios_to_it(tmp_path):
+    from gerotor_ros.core.detect import AlarmRule, RuleConfig
+    from gerotor_ros.core.monitoring.baseline import BaselineLearner, load_baseline
+
+    rng = np.random.default_rng(4)
+    values = rng.normal(0.02, 0.004, 500)
+    learner = BaselineLearner('accel_x', 100.0)
+    for v in values:
+        learner.add(1250.0, {'speed_rpm': 1250.0, 'hf_cavitation_index': float(v)})
+    learner.add(float('nan'), {'hf_cavitation_index': 9.0})  # no speed: not learned
+    learner.write(tmp_path / 'b.yaml')
+    baseline = load_baseline(tmp_path / 'b.yaml')
+    level = baseline.levels['hf_cavitation_index'][12]
+    assert level == pytest.approx(values.mean() + 3 * values.std(), rel=1e-9)
+    rule = AlarmRule(RuleConfig('gerotor/cavitation', 'hf_cavitation_index', '', 0.12, 0.3,
+                                enter_delay_s=0.0, baseline_alert=2.0, baseline_danger=4.0))  # fmt: skip
+    rule.load_reference(baseline.levels['hf_cavitation_index'])
+    assert rule.update(0.0, 1.5 * level, 1250.0) is None  # 1.5 x healthy: OK
+    change = rule.update(0.3, 2.5 * level, 1320.0)  # neighbouring bin: judged, WARN
+    assert change is not None and change.level == Level.WARN
+    assert rule.judged == pytest.approx(2.5)
+    assert rule.status_values()['alert_ratio'] == 2.0
+    rule.update(0.6, 10 * level, 1600.0)  # a speed never learned: not judged
+    assert np.isnan(rule.judged)

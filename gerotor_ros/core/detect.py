@@ -55,6 +55,9 @@ class RuleConfig:
         and judge the value as a ratio to it.
     baseline_bin_rpm : float
         Width of the speed bins of the baseline.
+    baseline_alert, baseline_danger : float
+        With a reference learned from healthy recordings (:meth:`AlarmRule.load_reference`),
+        WARN and ERROR thresholds as ratios to the healthy level of the speed bin.
     """
 
     name: str
@@ -70,11 +73,18 @@ class RuleConfig:
     latch: bool = False
     baseline_s: float = 0.0
     baseline_bin_rpm: float = 100.0
+    baseline_alert: float = 2.0
+    baseline_danger: float = 4.0
 
     def __post_init__(self) -> None:
         if not 0 < self.alert < self.danger:
             raise ParameterError(
                 f'{self.name}: thresholds need 0 < alert ({self.alert}) < danger ({self.danger})'
+            )
+        if not 0 < self.baseline_alert < self.baseline_danger:
+            raise ParameterError(
+                f'{self.name}: baseline thresholds need 0 < baseline_alert '
+                f'({self.baseline_alert}) < baseline_danger ({self.baseline_danger})'
             )
         if not 0 <= self.hysteresis < 1:
             raise ParameterError(
@@ -112,6 +122,16 @@ class AlarmRule:
     _baseline: dict[int, list[float]] = field(default_factory=dict)
     _learn_until: float | None = None
     _last_t: float = -math.inf
+    _reference: dict[int, float] | None = None
+
+    def load_reference(self, levels: dict[int, float]) -> None:
+        """Judge against healthy levels per speed bin (``int(rpm // baseline_bin_rpm)``).
+
+        The value is then divided by the level of its speed bin (or of a neighbouring bin)
+        and compared with ``baseline_alert`` / ``baseline_danger``; a speed far from every
+        learned bin is not judged.
+        """
+        self._reference = {k: v for k, v in levels.items() if v > 0 and math.isfinite(v)}
 
     def relearn(self) -> None:
         """Forget the baseline and learn again from the next value on."""
@@ -134,19 +154,36 @@ class AlarmRule:
             return False
         return self._learn_until is None or self._last_t <= self._learn_until
 
+    @property
+    def thresholds(self) -> tuple[float, float]:
+        """Return the (alert, danger) thresholds in force (ratios with a reference)."""
+        c = self.config
+        if self._reference is not None:
+            return c.baseline_alert, c.baseline_danger
+        return c.alert, c.danger
+
     def _raw_level(self, value: float) -> Level:
         c = self.config
         if not math.isfinite(value):
             return Level.OK
+        alert, danger = self.thresholds
         keep = 1 - c.hysteresis
-        if value >= c.danger or (self.level == Level.ERROR and value >= c.danger * keep):
+        if value >= danger or (self.level == Level.ERROR and value >= danger * keep):
             return Level.ERROR
-        if value >= c.alert or (self.level >= Level.WARN and value >= c.alert * keep):
+        if value >= alert or (self.level >= Level.WARN and value >= alert * keep):
             return Level.WARN
         return Level.OK
 
     def _judge(self, t: float, value: float, speed: float) -> float:
         c = self.config
+        if self._reference is not None:
+            if not math.isfinite(speed):
+                return math.nan
+            key = int(speed // c.baseline_bin_rpm)
+            for k in (key, key - 1, key + 1):
+                if k in self._reference:
+                    return value / self._reference[k]
+            return math.nan  # a speed the healthy recordings never ran at
         if c.baseline_s <= 0:
             return value
         key = int(speed // c.baseline_bin_rpm) if math.isfinite(speed) else -1
@@ -189,8 +226,9 @@ class AlarmRule:
         c = self.config
         if self.gated:
             return f'gated: speed outside [{c.min_speed_rpm:g}, {c.max_speed_rpm:g}] rpm'
-        ref = ' x baseline' if c.baseline_s > 0 else ''
-        return f'{c.indicator} {self.judged:.4g}{ref} (alert {c.alert:g}, danger {c.danger:g})'
+        ref = ' x baseline' if c.baseline_s > 0 or self._reference is not None else ''
+        alert, danger = self.thresholds
+        return f'{c.indicator} {self.judged:.4g}{ref} (alert {alert:g}, danger {danger:g})'
 
     def _set(self, level: Level, t: float, message: str) -> Transition:
         previous = self.level
@@ -203,10 +241,13 @@ class AlarmRule:
         """Return the KeyValues of the status: value, thresholds (units in the keys)."""
         c = self.config
         suffix = f'_{c.unit}' if c.unit else ''
+        alert, danger = self.thresholds
+        if self._reference is not None:
+            suffix = '_ratio'
         return {
             f'{c.indicator}{suffix}': self.value,
-            f'alert{suffix}': c.alert,
-            f'danger{suffix}': c.danger,
+            f'alert{suffix}': alert,
+            f'danger{suffix}': danger,
             'gated': 'true' if self.gated else 'false',
             'latched': 'true' if c.latch else 'false',
         }

@@ -87,6 +87,11 @@ class MonitoringParams:
         """
         return cls(*(node_params(node, files) for node in MONITOR_NODES))
 
+    def with_detector(self, **values: Any) -> MonitoringParams:
+        """Return a copy with some detector parameters changed (validated)."""
+        detector = DETECTOR_SPECS.validate({**self.detector, **values})
+        return MonitoringParams(self.tsa, self.band_rms, detector)
+
 
 __all__ = [
     'BAND_RMS_SPECS',

@@ -72,6 +72,8 @@ def _rule_specs(rule: str) -> list[ParamSpec]:
         ParamSpec(f'{rule}.max_speed_rpm', 100000.0, 'rpm', 'Rule active up to this input speed', 0.0, 1e5),
         ParamSpec(f'{rule}.latch', False, '', 'Alarms stay until acknowledged'),
         ParamSpec(f'{rule}.baseline_s', 0.0, 's', 'Learn a per-speed baseline for this long; thresholds become ratios (0 = off)', 0.0, 1e6),
+        ParamSpec(f'{rule}.baseline_alert', 2.0, '', 'With baseline_file: alert at this ratio to the healthy level of the speed bin', 0.0, 1e9),
+        ParamSpec(f'{rule}.baseline_danger', 4.0, '', 'With baseline_file: danger at this ratio to the healthy level of the speed bin', 0.0, 1e9),
     ]  # fmt: skip
 
 
@@ -82,6 +84,7 @@ DETECTOR_SPECS = ParamSet(
         ParamSpec('flat_threshold', 1e-6, '', 'Peak-to-peak below which a block is a flat line (channel units)', 0.0, 1e9),
         ParamSpec('clip_level', 1e6, '', 'Absolute value at which a sample counts as clipped (channel units)', 0.0, 1e12),
         ParamSpec('fault_blocks', 3, '', 'Consecutive bad blocks before a sensor fault', 1, 100000),
+        ParamSpec('baseline_file', '', '', 'Healthy levels per speed bin from gerotor baseline; empty = absolute thresholds'),
         ParamSpec('flat_ratio', 1e-3, '', "Peak-to-peak below this times the channel's typical one is a flat line", 0.0, 1.0),
         ParamSpec('stuck_fraction', 0.02, '', 'Fraction of samples exactly at the block extremes that means clipping (flat tops)', 0.0, 1.0),
         ParamSpec('max_accel_m_s2', 5e5, 'm/s^2', 'Largest possible housing acceleration; above it the unit or sensitivity is wrong', 1.0, 1e12),
@@ -108,6 +111,8 @@ def rule_config(rule: str, values: dict[str, Any]) -> RuleConfig:
         max_speed_rpm=v['max_speed_rpm'],
         latch=v['latch'],
         baseline_s=v['baseline_s'],
+        baseline_alert=v['baseline_alert'],
+        baseline_danger=v['baseline_danger'],
     )
 
 

@@ -32,6 +32,8 @@ from gerotor_ros.core.detect import (
     Transition,
     block_sensor_stats,
 )
+from gerotor_ros.core.errors import ParameterError
+from gerotor_ros.core.monitoring.baseline import load_baseline
 from gerotor_ros.core.params import split_list
 from gerotor_ros.core.signal.bands import Band, BandRmsTracker
 from gerotor_ros.core.stream import StreamInfo
@@ -319,6 +321,26 @@ class AlarmProcessor:
         self.params = params
         self.channel: str = params['channel']
         self.rules = {r: AlarmRule(rule_config(r, dict(params))) for r in RULES}
+        if params.get('baseline_file'):
+            baseline = load_baseline(params['baseline_file'])
+            if baseline.channel != self.channel:
+                raise ParameterError(
+                    f'baseline file {params["baseline_file"]} was learned on channel '
+                    f'{baseline.channel!r}, the detector watches {self.channel!r}'
+                )
+            for rule in self.rules.values():
+                levels = baseline.levels.get(rule.config.indicator)
+                if levels is None:
+                    raise ParameterError(
+                        f'baseline file {params["baseline_file"]} has no indicator '
+                        f'{rule.config.indicator!r}'
+                    )
+                if rule.config.baseline_bin_rpm != baseline.bin_rpm:
+                    levels = {
+                        int(k * baseline.bin_rpm // rule.config.baseline_bin_rpm): v
+                        for k, v in levels.items()
+                    }
+                rule.load_reference(levels)
         self.sensors: dict[str, SensorCheck] = {}
         self.sensor_level: dict[str, Level] = {}
         self._columns: list[int] = []
