@@ -2,7 +2,8 @@
 /**/tsa:
   ros__parameters:
     channels: [accel_x, accel_y, mic]
-    angle_source: tach
+    angle_source: auto
+    speed_rpm: 0.0
     tach_channel: tach
     pulses_per_rev: 1
     tach_low_v: 1.5

@@ -146,6 +146,10 @@ def _cmd_replay(args: argparse.Namespace) -> int:
     params = MonitoringParams.from_files(args.params_file or [])
     if args.baseline:
         params = params.with_detector(baseline_file=str(Path(args.baseline).resolve()))
+    if args.speed_rpm is not None:
+        params = params.with_tsa(speed_rpm=args.speed_rpm)
+    if args.angle_source is not None:
+        params = params.with_tsa(angle_source=args.angle_source)
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         print(f'gerotor: error: --out {out} exists and is not a directory', file=sys.stderr)
@@ -154,7 +158,12 @@ def _cmd_replay(args: argparse.Namespace) -> int:
     print(file=sys.stderr)
     op = operating_point(measured)
     model = None
-    if args.model_seconds > 0:
+    if op['input_speed_rpm'] is None:
+        measured.problems.append(
+            f'no shaft speed ({measured.angle.get("source", "no")} angle source): no order '
+            'analysis, no model comparison; give --speed-rpm or the gear train'
+        )
+    elif args.model_seconds > 0:
         print(
             f'model at {op["input_speed_rpm"]:.0f} rpm for {args.model_seconds:g} s...',
             file=sys.stderr,
@@ -296,6 +305,16 @@ def build_parser() -> argparse.ArgumentParser:
         '--baseline',
         metavar='FILE',
         help='healthy levels from gerotor baseline (relative thresholds)',
+    )
+    replay.add_argument(
+        '--speed-rpm',
+        type=float,
+        help='constant input speed of a recording without tach or encoder (rpm)',
+    )
+    replay.add_argument(
+        '--angle-source',
+        choices=['auto', 'tach', 'encoder', 'constant'],
+        help='where the shaft angle comes from (default: the tsa parameter, auto)',
     )
 
     baseline = sub.add_parser(

@@ -6,7 +6,6 @@ from typing import Any
 
 import numpy as np
 
-from gerotor_ros.bag.errors import BagError
 from gerotor_ros.core.model import SpeedProfile
 from gerotor_ros.core.model_params import ModelParams
 from gerotor_ros.core.monitoring.pipeline import PipelineResult, run_stream
@@ -25,13 +24,17 @@ PROFILE_POINTS = 200
 def operating_point(result: PipelineResult) -> dict[str, Any]:
     """Return the estimated operating point: median speed and the speed profile (rpm).
 
-    Raises
-    ------
-    BagError
-        If no speed was measured.
+    Without any measured speed the speeds are None and the profile ``unknown`` (the reason
+    is among the result's problems).
     """
     if not result.speeds:
-        raise BagError('no shaft speed could be measured (no tach pulses or encoder readings)')
+        return {
+            'input_speed_rpm': None,
+            'min_speed_rpm': None,
+            'max_speed_rpm': None,
+            'profile': 'unknown',
+            'speed_profile': [],
+        }
     t = np.array([s[0] for s in result.speeds])
     rpm = np.array([s[1] for s in result.speeds])
     spread = float((np.percentile(rpm, 95) - np.percentile(rpm, 5)) / np.median(rpm))

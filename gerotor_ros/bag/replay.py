@@ -22,6 +22,7 @@ from gerotor_ros.bag.store import (
     decode_frames,
     deserialize,
     read_messages,
+    topic_types,
     typestore,
 )
 from gerotor_ros.core.errors import SignalError
@@ -142,7 +143,8 @@ def _replay_part(
 ) -> tuple[PipelineResult, BagContents]:
     """Replay the channels of ``part`` (see :func:`part_channels`)."""
     contents = BagContents()
-    pipe = MonitoringPipeline(params, keep_frames, part)
+    encoders = ENCODER_TOPIC in topic_types(bag)
+    pipe = MonitoringPipeline(params, keep_frames, part, encoder_available=encoders)
     dispatcher = BagDispatcher(pipe, contents)
     reported = 0
     for msg in read_messages(bag, contents=contents):

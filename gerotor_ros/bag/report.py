@@ -33,6 +33,19 @@ def _clean(value: Any) -> Any:
     return value
 
 
+def _operating_text(op: dict[str, Any], model: dict[str, Any]) -> str:
+    """Return the report's sentence on the operating point and the model run."""
+    if op['input_speed_rpm'] is None:
+        return 'Operating point: no shaft speed could be measured; no model comparison.'
+    text = (
+        f'Operating point: median input speed {op["input_speed_rpm"]:.0f} rpm ({op["profile"]}, '
+        f'{op["min_speed_rpm"]:.0f}-{op["max_speed_rpm"]:.0f} rpm).'
+    )
+    if model['seconds'] and model['channels']:
+        text += f' Model simulated {model["seconds"]:g} s at {model["input_speed_rpm"]:.0f} rpm.'
+    return text
+
+
 def build_report(bag: Path, measured: PipelineResult, contents: BagContents, op: dict[str, Any],
                  model: PipelineResult | None, model_seconds: float) -> dict[str, Any]:  # fmt: skip
     """Return the report.json document."""
@@ -63,6 +76,7 @@ def build_report(bag: Path, measured: PipelineResult, contents: BagContents, op:
         },
         'topics': contents.counts,
         'operating_point': op,
+        'angle_source': measured.angle,
         'channels': channels,
         'model': {
             'seconds': model_seconds,
@@ -205,9 +219,7 @@ td,th{{border:1px solid #ccc;padding:3px 8px}}img{{max-width:100%}}</style></hea
 <h1>Replay of {html.escape(document['bag'])}</h1>
 <p>{document['duration_s']:.1f} s, {document['stream']['sample_rate_hz']:g} Hz, channels
 {', '.join(c['name'] for c in document['stream']['channels'])} (source {document['stream']['source']}).
-Operating point: median input speed {op['input_speed_rpm']:.0f} rpm ({op['profile']},
-{op['min_speed_rpm']:.0f}-{op['max_speed_rpm']:.0f} rpm). Model simulated {document['model']['seconds']:g} s
-at {document['model']['input_speed_rpm']:.0f} rpm.</p>
+{_operating_text(op, document['model'])}</p>
 <h2>Measured and simulated</h2><table><tr><th>channel</th><th>value</th><th>bag</th><th>model</th><th>bag / model</th></tr>
 {''.join(rows)}</table>
 <h2>Alerts</h2><table><tr><th>status</th><th>level</th><th>start (s)</th><th>end (s)</th></tr>{alerts}</table>

@@ -1,6 +1,6 @@
 """``tsa`` node: order tracking and time-synchronous averaging per shaft, and frame features.
 
-Subscribes ``daq/info``, ``daq/frames`` and (with ``angle_source: encoder``)
+Subscribes ``daq/info``, ``daq/frames`` and (with ``angle_source`` ``encoder`` or ``auto``)
 ``encoder/joint_states``; publishes per channel the frame features on ``monitor/<channel>``
 and per channel and shaft the TSA waveform, its order spectrum and indicators.
 """
@@ -52,8 +52,9 @@ class TsaNode(GerotorNode):
         self.frames_out = 0
         self.last_speed = float('nan')
         self.input = StreamInput(self, self._on_segment, self._on_block, self._on_gap)
-        if self.params['angle_source'] == 'encoder':
-            self.create_subscription(
+        self._encoder_sub = None
+        if self.params['angle_source'] in ('encoder', 'auto'):
+            self._encoder_sub = self.create_subscription(
                 JointState, 'encoder/joint_states', self._on_encoder, qos.STREAM
             )
 
@@ -63,11 +64,15 @@ class TsaNode(GerotorNode):
         return self.pubs[topic]
 
     def _on_segment(self, info: StreamInfo) -> None:
-        self.processor = TsaProcessor(self.params, info)
+        # auto takes the encoder only when a source publishes it (and there is no tach).
+        encoders = self._encoder_sub is not None and (
+            self.count_publishers(self._encoder_sub.topic_name) > 0
+        )
+        self.processor = TsaProcessor(self.params, info, encoder_available=encoders)
         for problem in self.processor.problems:
             self.report_error(problem, 'configuration')
         self.get_logger().info(
-            f'monitoring {self.processor.channels} by {self.params["angle_source"]} '
+            f'monitoring {self.processor.channels} by {self.processor.source} '
             f'at {info.sample_rate_hz:g} Hz'
         )
 

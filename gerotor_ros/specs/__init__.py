@@ -87,6 +87,12 @@ class MonitoringParams:
         """
         return cls(*(node_params(node, files) for node in MONITOR_NODES))
 
+    def with_tsa(self, **values: Any) -> MonitoringParams:
+        """Return a copy with some tsa parameters changed (validated)."""
+        return MonitoringParams(
+            TSA_SPECS.validate({**self.tsa, **values}), self.band_rms, self.detector
+        )
+
     def with_detector(self, **values: Any) -> MonitoringParams:
         """Return a copy with some detector parameters changed (validated)."""
         detector = DETECTOR_SPECS.validate({**self.detector, **values})

@@ -10,10 +10,14 @@ from gerotor_ros.core.params import ParamSet, ParamSpec
 from gerotor_ros.core.stream import StreamInfo
 from gerotor_ros.specs.shared import GEAR_TRAIN_SPECS, TACH_SPECS
 
+ANGLE_SOURCES = ('auto', 'tach', 'encoder', 'constant')
+"""Where the input-shaft angle can come from (``angle_source``)."""
+
 TSA_SPECS = ParamSet(
     [
         ParamSpec('channels', ['accel_x', 'accel_y', 'mic'], '', 'Channels to monitor (others are ignored)'),
-        ParamSpec('angle_source', 'tach', '', 'Input-shaft angle from the tach channel or encoder/joint_states', choices=('tach', 'encoder')),
+        ParamSpec('angle_source', 'auto', '', 'Input-shaft angle: auto (the tach channel, else encoder/joint_states, else a constant speed_rpm), or one of them', choices=ANGLE_SOURCES),
+        ParamSpec('speed_rpm', 0.0, 'rpm', 'Constant input speed of a recording without tach or encoder (0 = unknown)', 0.0, 1e5),
         *TACH_SPECS,
         *GEAR_TRAIN_SPECS,
         ParamSpec('samples_per_rev', 1024, '', 'Angle-domain samples per shaft revolution', 64, 16384),

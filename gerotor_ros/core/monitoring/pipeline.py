@@ -150,6 +150,7 @@ class PipelineResult:
     problems: list[str] = field(default_factory=list)
     rejected: dict[str, int] = field(default_factory=dict)
     segments: int = 1
+    angle: dict[str, Any] = field(default_factory=dict)
 
 
 def part_channels(channels: list[str], detector_channel: str, part: tuple[int, int]) -> list[str]:
@@ -183,6 +184,9 @@ class MonitoringPipeline:
     part : (int, int)
         Analyse part ``k`` of ``n`` of the channels (:func:`part_channels`); part 0 runs the
         alarms and the speed profile.
+    encoder_available : bool
+        The stream has ``encoder/joint_states`` readings (``angle_source: auto`` uses them
+        when there is no tach channel).
     """
 
     def __init__(
@@ -190,8 +194,10 @@ class MonitoringPipeline:
         params: MonitoringParams | None = None,
         keep_frames: bool = False,
         part: tuple[int, int] = (0, 1),
+        encoder_available: bool = False,
     ) -> None:
         self.params = params if params is not None else MonitoringParams()
+        self.encoder_available = encoder_available
         self.keep_frames = keep_frames
         self.part = part
         self.sequencer = BlockSequencer()
@@ -288,7 +294,7 @@ class MonitoringPipeline:
         units = {c.name: c.unit for c in info.channels}
         for name in self._part_channels:
             self.channels.setdefault(name, ChannelSummary(name, units[name]))
-        self.tsa = TsaProcessor(p.tsa, info, self._part_channels)
+        self.tsa = TsaProcessor(p.tsa, info, self._part_channels, self.encoder_available)
         self.bands = BandProcessor(p.band_rms, info, self._part_channels)
         if self.part[0] == 0:
             # One alarm state over the whole stream, as the detector node keeps it.
@@ -444,6 +450,7 @@ class MonitoringPipeline:
             problems=self.problems,
             rejected=dict(self.sequencer.rejected),
             segments=self.sequencer.segments,
+            angle=self.tsa.angle_quality() if self.tsa is not None else {},
         )
 
 

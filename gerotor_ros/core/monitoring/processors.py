@@ -78,7 +78,11 @@ class TsaProcessor:
     """
 
     def __init__(
-        self, params: Params, info: StreamInfo, channels: Sequence[str] | None = None
+        self,
+        params: Params,
+        info: StreamInfo,
+        channels: Sequence[str] | None = None,
+        encoder_available: bool = False,
     ) -> None:
         self.params = params
         self.info = info
@@ -88,9 +92,9 @@ class TsaProcessor:
         wanted = [n for n in params['channels'] if n in self.columns]
         self.channels = [n for n in wanted if channels is None or n in channels]
         self.problems: list[str] = []
-        source = params['angle_source']
+        self.source = resolve_angle_source(params, info, encoder_available)
         self._tach_column: int | None = None
-        if source == 'tach':
+        if self.source == 'tach':
             if params['tach_channel'] in self.columns:
                 self._tach_column = self.columns[params['tach_channel']]
             else:
@@ -98,6 +102,11 @@ class TsaProcessor:
                     f'no tach channel {params["tach_channel"]!r} in daq/info '
                     f'{info.channel_names}: no shaft speed'
                 )
+        elif self.source == 'constant' and not params['speed_rpm'] > 0:
+            self.problems.append(
+                'no tach channel, no encoder readings and no speed_rpm: no shaft speed '
+                '(give the constant speed: gerotor replay --speed-rpm, or tsa speed_rpm)'
+            )
         self._origin: int | None = None  # stream index of the monitors' sample 0
         self._build()
 
@@ -111,6 +120,19 @@ class TsaProcessor:
         self.monitors: dict[str, ChannelMonitor] = {
             n: ChannelMonitor(self.fs, self.config, self.angle) for n in self.channels
         }
+        self._samples = 0  # samples since the (re)start, for the constant-speed knots
+        if self.source == 'constant' and p['speed_rpm'] > 0:
+            self.angle.add_encoder(np.array([0.0]), np.array([0.0]))
+
+    def angle_quality(self) -> dict[str, Any]:
+        """Return where the angle comes from and how well it is known (for reports)."""
+        quality: dict[str, Any] = {'source': self.source}
+        if self.source == 'tach':
+            quality['channel'] = self.params['tach_channel']
+            quality['pulses'] = self.angle.pulses
+        if self.source == 'constant':
+            quality['speed_rpm'] = self.params['speed_rpm']
+        return quality
 
     @property
     def started(self) -> bool:
@@ -144,7 +166,7 @@ class TsaProcessor:
         gerotor_ros.core.errors.SignalError
             If the reading is not after the previous one.
         """
-        if self._origin is None or self.params['angle_source'] != 'encoder':
+        if self._origin is None or self.source != 'encoder':
             return
         t = t_s - self._origin / self.fs
         self.angle.add_encoder(np.array([t]), np.array([theta_rad]))
@@ -163,6 +185,12 @@ class TsaProcessor:
         origin = index if self._origin is None else self._origin
         if self._tach_column is not None:
             self.angle.add_tach(data[:, self._tach_column])
+        elif self.source == 'constant' and self.params['speed_rpm'] > 0:
+            self._samples += data.shape[0]
+            t_end = self._samples / self.fs
+            self.angle.add_encoder(
+                np.array([t_end]), np.array([2 * math.pi * self.params['speed_rpm'] / 60 * t_end])
+            )
         frames: list[FrameOutput] = []
         records: list[TsaOutput] = []
         shift = origin / self.fs
@@ -180,6 +208,22 @@ class TsaProcessor:
     def has_angle(self) -> bool:
         """Return True when the shaft angle is known (at least two angle knots)."""
         return bool(self.angle.clock.t.size >= 2)
+
+
+def resolve_angle_source(params: Params, info: StreamInfo, encoder_available: bool) -> str:
+    """Return the angle source in force (``auto``: the first that the stream offers).
+
+    The order for ``auto``: the tach channel, encoder readings, a constant ``speed_rpm``
+    (without one the stream has no shaft speed, which the processor reports).
+    """
+    source = str(params['angle_source'])
+    if source != 'auto':
+        return source
+    if params['tach_channel'] in info.channel_names:
+        return 'tach'
+    if encoder_available:
+        return 'encoder'
+    return 'constant'
 
 
 def band_list(params: Params) -> list[Band]:

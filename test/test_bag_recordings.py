@@ -1,0 +1,116 @@
+"""Recordings as labs make them: no tach, another gearbox, another rate, one channel."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+
+import numpy as np
+import pytest
+from conftest import BIN
+from rosbags.rosbag2 import StoragePlugin, Writer
+from rosbags.typesys import Stores, get_typestore
+
+FS = 25600.0
+BLOCK = 512
+RPM = 2000.0
+PINION = 23  # mesh line at 23 x 2000 / 60 = 766.7 Hz
+
+
+def _write(path, seconds: float = 4.0, encoder: bool = True) -> None:
+    """One accelerometer at 25.6 kHz, a 23-tooth pinion at 2000 rpm, no tach channel;
+    the speed set-point on encoder/joint_states (100 Hz) when ``encoder``."""
+    store = get_typestore(Stores.ROS2_KILTED)
+    pc2, field = (
+        store.types['sensor_msgs/msg/PointCloud2'],
+        store.types['sensor_msgs/msg/PointField'],
+    )
+    header, stamp_t = (
+        store.types['std_msgs/msg/Header'],
+        store.types['builtin_interfaces/msg/Time'],
+    )
+    string, joints = store.types['std_msgs/msg/String'], store.types['sensor_msgs/msg/JointState']
+    rng = np.random.default_rng(3)
+    n = int(seconds * FS) // BLOCK * BLOCK
+    t = np.arange(n) / FS
+    theta = 2 * np.pi * RPM / 60 * t
+    x = (1.5 * np.cos(PINION * theta) + 0.6 * np.cos(2 * PINION * theta + 1.0)
+         + 0.3 * rng.standard_normal(n)).astype('<f4')[:, None]  # fmt: skip
+    t0 = 1_780_000_000 * 10**9
+    info = {'sample_rate_hz': FS, 'block_size': BLOCK, 'source': 'file',
+            'channels': [{'name': 'accel_x', 'unit': 'm/s^2'}]}  # fmt: skip
+
+    def stamp(ns):
+        return stamp_t(sec=ns // 10**9, nanosec=ns % 10**9)
+
+    with Writer(path, version=8, storage_plugin=StoragePlugin.MCAP) as writer:
+        ic = writer.add_connection('/gerotor/daq/info', 'std_msgs/msg/String', typestore=store)
+        fc = writer.add_connection(
+            '/gerotor/daq/frames', 'sensor_msgs/msg/PointCloud2', typestore=store
+        )
+        ec = writer.add_connection('/gerotor/encoder/joint_states', 'sensor_msgs/msg/JointState',
+                                   typestore=store) if encoder else None  # fmt: skip
+        writer.write(
+            ic, t0 - 1, store.serialize_cdr(string(data=json.dumps(info)), 'std_msgs/msg/String')
+        )
+        fields = [field(name='accel_x', offset=0, datatype=7, count=1)]
+        next_reading = 0.0
+        for k in range(n // BLOCK):
+            ns = t0 + round(k * BLOCK * 1e9 / FS)
+            block = np.ascontiguousarray(x[k * BLOCK : (k + 1) * BLOCK])
+            msg = pc2(header=header(stamp=stamp(ns), frame_id='lab'), height=1, width=BLOCK,
+                      fields=fields, is_bigendian=False, point_step=4, row_step=4 * BLOCK,
+                      data=block.view(np.uint8).ravel(), is_dense=True)  # fmt: skip
+            writer.write(fc, ns, store.serialize_cdr(msg, 'sensor_msgs/msg/PointCloud2'))
+            while ec is not None and next_reading <= (k + 1) * BLOCK / FS:
+                rns = t0 + round(next_reading * 1e9)
+                js = joints(header=header(stamp=stamp(rns), frame_id=''), name=['input_shaft'],
+                            position=np.array([2 * np.pi * RPM / 60 * next_reading]),
+                            velocity=np.array([2 * np.pi * RPM / 60]), effort=np.array([], dtype=np.float64))  # fmt: skip
+                writer.write(ec, rns, store.serialize_cdr(js, 'sensor_msgs/msg/JointState'))
+                next_reading += 0.01
+
+
+def _params(tmp_path):
+    path = tmp_path / 'gearbox.yaml'
+    path.write_text(
+        '/**/tsa:\n  ros__parameters:\n    channels: [accel_x]\n    teeth: [23, 31, 24]\n'
+    )
+    return path
+
+
+def _replay(tmp_path, bag, *extra):
+    out = tmp_path / f'rep_{bag.name}'
+    done = subprocess.run([str(BIN / 'gerotor'), 'replay', str(bag), '--out', str(out),
+                           '--model-seconds', '0', '--params-file', str(_params(tmp_path)), *extra],
+                          capture_output=True, text=True)  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    return json.loads((out / 'report.json').read_text()), done.stderr
+
+
+def test_a_recording_without_tach_takes_its_angle_from_the_encoder_readings(tmp_path):
+    _write(tmp_path / 'enc')
+    report, _ = _replay(tmp_path, tmp_path / 'enc')
+    assert report['angle_source']['source'] == 'encoder'
+    assert report['operating_point']['input_speed_rpm'] == pytest.approx(RPM, rel=5e-3)
+    accel = report['channels']['accel_x']
+    assert accel['mesh_h1'] == pytest.approx(1.5, rel=0.02)
+    assert accel['tsa']['input']['mesh_h1'] == pytest.approx(1.5, rel=0.02)
+    assert accel['tsa']['input']['mesh_h2'] == pytest.approx(0.6, rel=0.05)
+
+
+def test_without_tach_or_encoder_a_given_constant_speed_is_used_and_said(tmp_path):
+    _write(tmp_path / 'bare', encoder=False)
+    report, _ = _replay(tmp_path, tmp_path / 'bare', '--speed-rpm', str(RPM))
+    assert report['angle_source'] == {'source': 'constant', 'speed_rpm': RPM}
+    assert report['operating_point']['input_speed_rpm'] == pytest.approx(RPM, rel=1e-6)
+    assert report['channels']['accel_x']['tsa']['input']['mesh_h1'] == pytest.approx(1.5, rel=0.02)
+
+
+def test_without_any_speed_the_replay_still_reports_and_says_what_is_missing(tmp_path):
+    _write(tmp_path / 'bare', encoder=False)
+    report, stderr = _replay(tmp_path, tmp_path / 'bare')
+    assert report['operating_point']['input_speed_rpm'] is None
+    assert report['channels']['accel_x']['rms_overall'] > 1.0  # band levels need no speed
+    assert any('--speed-rpm' in p for p in report['problems'])
+    assert 'Traceback' not in stderr
