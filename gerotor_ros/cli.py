@@ -122,6 +122,29 @@ def _cmd_bag_info(args: argparse.Namespace) -> int:
     return 1 if summary['problems'] and not summary['topics'] else 0
 
 
+def _cmd_bag_import(args: argparse.Namespace) -> int:
+    from gerotor_ros.bag.importer import import_recording
+
+    summary = import_recording(
+        Path(args.file),
+        Path(args.out),
+        args.channel_map,
+        sample_rate_hz=args.sample_rate_hz,
+        block_size=args.block_size,
+        speed_rpm=args.speed_rpm,
+        speed_channel=args.speed_channel,
+        teeth=args.teeth,
+        rotor_lobes=args.rotor_lobes,
+        storage=args.storage,
+    )
+    speed = f', {summary.encoder_readings} encoder readings' if summary.encoder_readings else ''
+    print(
+        f'bag: {summary.bag} ({summary.seconds:.2f} s at {summary.sample_rate_hz:g} Hz, '
+        f'{summary.blocks} blocks of {", ".join(summary.channels)}{speed})'
+    )
+    return 0
+
+
 def _cmd_replay(args: argparse.Namespace) -> int:
     from gerotor_ros.bag.model_compare import operating_point, simulate
     from gerotor_ros.bag.replay import replay_bag
@@ -281,6 +304,29 @@ def build_parser() -> argparse.ArgumentParser:
     info.add_argument('bag')
     info.add_argument('--json', action='store_true', help='machine-readable output')
     info.set_defaults(func=_cmd_bag_info)
+    imp = bag_sub.add_parser(
+        'import', help='a WAV/FLAC, TDMS, CSV or MAT recording into a contract bag'
+    )
+    imp.add_argument('file', help='the recording (.wav, .flac, .tdms, .csv, .mat)')
+    imp.add_argument('--out', required=True, help='bag directory to create')
+    imp.add_argument(
+        '--channel-map',
+        nargs='+',
+        required=True,
+        metavar='MAP',
+        help='name:unit:source[:scale[:sensitivity_mv]] per channel, as for the daq node '
+        '(source: column index, CSV column, TDMS group/channel, MAT variable[/column])',
+    )
+    imp.add_argument('--sample-rate-hz', type=float, default=0.0, help='if the file has none')
+    imp.add_argument('--block-size', type=int, default=1024, help='samples per block (1024)')
+    imp.add_argument('--speed-rpm', type=float, default=0.0, help='constant input speed (rpm)')
+    imp.add_argument(
+        '--speed-channel', default='', help='channel of the map holding the input speed (rpm)'
+    )
+    imp.add_argument('--teeth', type=int, nargs=3, metavar='Z', help='input idle output teeth')
+    imp.add_argument('--rotor-lobes', type=int, help='lobes of the gerotor inner rotor')
+    imp.add_argument('--storage', choices=['mcap', 'sqlite3'], default='mcap')
+    imp.set_defaults(func=_cmd_bag_import)
 
     replay = sub.add_parser('replay', help='replay a bag offline against the model: report')
     replay.add_argument('bag')

@@ -1,6 +1,7 @@
 """Real DAQ sources on the ``daq/frames`` contract: lab files and hardware back ends.
 
-File readers stream blocks (never the whole file): WAV (soundfile), TDMS (npTDMS), CSV.
+File readers stream blocks (never the whole file): WAV/FLAC (soundfile), TDMS (npTDMS),
+CSV; MATLAB files (scipy.io for v5, h5py for v7.3) are loaded whole, as MATLAB does.
 Hardware back ends (NI-DAQmx, sound cards) are opened through their own libraries; a
 missing library, driver or device is a :class:`SourceError` that names what is missing and
 how to install it.
@@ -145,9 +146,12 @@ class FileSource:
             self._open_tdms(sample_rate_hz)
         elif kind == '.csv':
             self._open_csv(sample_rate_hz)
+        elif kind == '.mat':
+            self._open_mat(sample_rate_hz)
         else:
             raise SourceError(
-                f'{self.path}: unknown recording type {kind!r} (use .wav, .flac, .tdms or .csv)'
+                f'{self.path}: unknown recording type {kind!r} '
+                '(use .wav, .flac, .tdms, .csv or .mat)'
             )
         self.info = stream_info(self.channels, self.fs, block_size, 'file', file=str(self.path))
 
@@ -236,7 +240,8 @@ class FileSource:
             steps = np.diff(t)
             if t.size < 2 or np.any(steps <= 0):
                 raise SourceError(f'{self.path}: time_s must increase')
-            self.fs = 1.0 / float(np.median(steps))
+            # Over the whole span: times printed with few decimals round every step.
+            self.fs = (t.size - 1) / float(t[-1] - t[0])
         else:
             raise SourceError(f'{self.path}: no time_s column: give sample_rate_hz')
 
@@ -261,6 +266,47 @@ class FileSource:
 
         self._blocks = blocks
 
+    def _open_mat(self, fs: float) -> None:
+        variables = _mat_variables(self.path)
+        columns = []
+        for c in self.channels:
+            name, _, col = c.source.partition('/')
+            if name not in variables:
+                known = sorted(k for k, v in variables.items() if np.asarray(v).size > 1)
+                raise SourceError(
+                    f'channel {c.name}: no variable {name!r} in {self.path}; it has {known}'
+                )
+            data = np.asarray(variables[name], dtype=np.float64)
+            if data.ndim == 1 or 1 in data.shape:
+                columns.append(data.reshape(-1))
+                continue
+            # A matrix: samples along its longer axis; the column index after the slash.
+            matrix = data if data.shape[0] >= data.shape[1] else data.T
+            try:
+                columns.append(matrix[:, int(col or 0)])
+            except (ValueError, IndexError):
+                raise SourceError(
+                    f'channel {c.name}: {name!r} is a {matrix.shape[0]} x {matrix.shape[1]} '
+                    f'matrix; name a column: {name}/0 .. {name}/{matrix.shape[1] - 1}'
+                ) from None
+        rate = float(fs) if fs else 0.0
+        if not rate:
+            for key in ('fs', 'Fs', 'FS', 'sample_rate', 'sample_rate_hz', 'SampleRate'):
+                if key in variables and np.asarray(variables[key]).size == 1:
+                    rate = float(np.asarray(variables[key]).reshape(-1)[0])
+                    break
+        if not rate > 0:
+            raise SourceError(f'{self.path}: no fs variable: give sample_rate_hz')
+        self.fs = rate
+        n = min(c.size for c in columns)
+        table = np.column_stack([c[:n] for c in columns])
+
+        def blocks() -> Iterator[FloatArray]:
+            for start in range(0, n, self.block_size):
+                yield table[start : start + self.block_size] * self._scales
+
+        self._blocks = blocks
+
     @property
     def _scales(self) -> FloatArray:
         return np.array([c.scale for c in self.channels])
@@ -268,6 +314,29 @@ class FileSource:
     def blocks(self) -> Iterator[FloatArray]:
         """Yield calibrated blocks of shape (block_size, channels); the last may be shorter."""
         return self._blocks()
+
+
+def _mat_variables(path: Path) -> dict[str, Any]:
+    """Return the variables of a MATLAB file: v4-v7 through scipy.io, v7.3 through h5py."""
+    from scipy import io as sio
+
+    try:
+        return {k: v for k, v in sio.loadmat(str(path)).items() if not k.startswith('__')}
+    except NotImplementedError:
+        pass  # v7.3: an HDF5 file
+    except (ValueError, OSError) as exc:
+        raise SourceError(f'{path}: not a readable MATLAB file: {exc}') from None
+    try:
+        import h5py
+    except ImportError:
+        raise SourceError(f'{path} is a MATLAB v7.3 file: pip install h5py') from None
+    out: dict[str, Any] = {}
+    with h5py.File(str(path), 'r') as handle:
+        for key, item in handle.items():
+            if isinstance(item, h5py.Dataset) and not key.startswith('#'):
+                # MATLAB writes arrays column-major: h5py sees them transposed.
+                out[key] = np.asarray(item[()]).T
+    return out
 
 
 def _is_number(text: str) -> bool:

@@ -10,7 +10,7 @@ DAQ_SPECS = ParamSet(
     [
         ParamSpec('backend', 'file', '', 'Where the samples come from', choices=('file', 'nidaqmx', 'sounddevice')),
         ParamSpec('channel_map', ['accel_x:m/s^2:0:1.0', 'tach:V:1:1.0'], '', 'name:unit:source[:scale[:sensitivity_mv]] per channel (README, "daq")'),
-        ParamSpec('file', 'recording.wav', '', 'Recording for the file back end (.wav, .flac, .tdms, .csv)'),
+        ParamSpec('file', 'recording.wav', '', 'Recording for the file back end (.wav, .flac, .tdms, .csv, .mat)'),
         ParamSpec('sample_rate_hz', 51200.0, 'Hz', 'Sample rate (hardware; files without their own rate); 0 = from the file', 0.0, 1e7),
         ParamSpec('block_size', 1024, 'samples', 'Samples per daq/frames message', 16, 65536),
         ParamSpec('rate_factor', 1.0, '', 'File back end: speed relative to real time', 0.01, 1000.0),

@@ -1,0 +1,178 @@
+"""``gerotor bag import``: a lab recording into a contract bag, at full speed, without ROS.
+
+The file is read with the ``daq`` node's readers and ``channel_map`` syntax
+(``name:unit:source[:scale[:sensitivity_mv]]``): WAV/FLAC, TDMS, CSV and MATLAB ``.mat``.
+The bag holds ``daq/info`` (with the gear train when given), ``daq/frames`` stamped from the
+file's start, and, when the speed is known (a constant, or a channel of the map that holds
+the speed in rpm), ``encoder/joint_states`` readings of the input shaft every 10 ms, so
+that the replay finds the shaft angle by itself.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from gerotor_ros.bag.errors import BagError
+from gerotor_ros.bag.store import BagWriter, typestore
+from gerotor_ros.core.sources import FileSource, SourceError, parse_channel_map, stream_info
+from gerotor_ros.topics import ENCODER_TOPIC, FRAMES_TOPIC, INFO_TOPIC
+
+ENCODER_PERIOD_S = 0.01
+"""Time between two encoder readings written for a known speed."""
+
+START_NS = 1_000_000_000 * 10**9
+"""Stamp of the first sample when the file carries no start time (2001-09-09)."""
+
+
+@dataclass(frozen=True)
+class ImportSummary:
+    """What an import wrote."""
+
+    bag: Path
+    seconds: float
+    blocks: int
+    channels: list[str]
+    sample_rate_hz: float
+    encoder_readings: int
+
+
+def import_recording(
+    path: Path,
+    out: Path,
+    channel_map: Sequence[str],
+    *,
+    sample_rate_hz: float = 0.0,
+    block_size: int = 1024,
+    speed_rpm: float = 0.0,
+    speed_channel: str = '',
+    teeth: Sequence[int] | None = None,
+    rotor_lobes: int | None = None,
+    storage: str = 'mcap',
+) -> ImportSummary:
+    """Write the recording at ``path`` as a contract bag at ``out``.
+
+    Parameters
+    ----------
+    path : Path
+        WAV/FLAC, TDMS, CSV or MAT file.
+    out : Path
+        Bag directory to create (must not exist).
+    channel_map : sequence of str
+        ``name:unit:source[:scale[:sensitivity_mv]]`` per channel, as for the daq node.
+    sample_rate_hz : float
+        For files that do not carry their rate (CSV without ``time_s``, MAT without ``fs``).
+    block_size : int
+        Samples per ``daq/frames`` message.
+    speed_rpm : float
+        Constant input speed (rpm), written as encoder readings; 0 = unknown.
+    speed_channel : str
+        A channel of the map that holds the input speed in rpm: written as encoder readings
+        (its integral) instead of a data channel.
+    teeth, rotor_lobes : optional
+        The gear train (input, idle, output teeth; lobes), written into ``daq/info``.
+    storage : str
+        ``mcap`` or ``sqlite3``.
+
+    Raises
+    ------
+    BagError
+        If the file cannot be read with that map, or the bag cannot be written.
+    """
+    if block_size < 1:
+        raise BagError(f'block size must be at least 1, got {block_size}')
+    if speed_rpm < 0 or not math.isfinite(speed_rpm):
+        raise BagError(f'speed must be a positive number of rpm, got {speed_rpm}')
+    try:
+        channels = parse_channel_map(list(channel_map))
+        source = FileSource(Path(path), channels, block_size, sample_rate_hz)
+    except SourceError as exc:
+        raise BagError(str(exc)) from None
+    names = [c.name for c in channels]
+    if speed_channel and speed_channel not in names:
+        raise BagError(f'speed channel {speed_channel!r} is not in the channel map {names}')
+    data_columns = [i for i, n in enumerate(names) if n != speed_channel]
+    if not data_columns:
+        raise BagError('the channel map has no data channel besides the speed')
+    extra: dict[str, object] = {'file': str(path)}
+    if teeth is not None:
+        if len(teeth) != 3 or min(teeth) < 1:
+            raise BagError(f'teeth are three positive numbers (input idle output), got {teeth}')
+        extra['gear_teeth'] = [int(z) for z in teeth]
+    if rotor_lobes is not None:
+        extra['rotor_lobes'] = int(rotor_lobes)
+    kept = [channels[i] for i in data_columns]
+    info = stream_info(kept, source.fs, block_size, 'file', **extra)
+    store = typestore()
+    if out.exists():
+        raise BagError(f'{out} exists already; choose another output')
+    writer = BagWriter(out, storage)
+    writer.add_topic(INFO_TOPIC, 'std_msgs/msg/String', latched=True)
+    writer.add_topic(FRAMES_TOPIC, 'sensor_msgs/msg/PointCloud2')
+    known_speed = speed_rpm > 0 or bool(speed_channel)
+    if known_speed:
+        writer.add_topic(ENCODER_TOPIC, 'sensor_msgs/msg/JointState')
+    msgs = store.types
+    string = msgs['std_msgs/msg/String']
+    writer.write(
+        INFO_TOPIC,
+        START_NS - 1,
+        store.serialize_cdr(string(data=info.to_json()), string.__msgtype__),
+    )
+    pc2, field = msgs['sensor_msgs/msg/PointCloud2'], msgs['sensor_msgs/msg/PointField']
+    header_t, time_t = msgs['std_msgs/msg/Header'], msgs['builtin_interfaces/msg/Time']
+    joint_t = msgs['sensor_msgs/msg/JointState']
+    fields = [field(name=c.name, offset=4 * i, datatype=7, count=1) for i, c in enumerate(kept)]
+    speed_col = names.index(speed_channel) if speed_channel else None
+    index = 0
+    blocks = 0
+    readings = 0
+    angle = 0.0
+    next_reading = 0.0
+
+    def stamp(ns: int) -> object:
+        return time_t(sec=ns // 10**9, nanosec=ns % 10**9)
+
+    try:
+        for raw in source.blocks():
+            block = np.ascontiguousarray(raw[:, data_columns], dtype='<f4')
+            n = block.shape[0]
+            ns = START_NS + round(index * 1e9 / source.fs)
+            msg = pc2(
+                header=header_t(stamp=stamp(ns), frame_id='file'), height=1, width=n,
+                fields=fields, is_bigendian=False, point_step=4 * len(kept),
+                row_step=4 * len(kept) * n, data=block.view(np.uint8).reshape(-1), is_dense=True,
+            )  # fmt: skip
+            writer.write(FRAMES_TOPIC, ns, store.serialize_cdr(msg, pc2.__msgtype__))
+            if known_speed:
+                rpm = raw[:, speed_col] if speed_col is not None else np.full(n, speed_rpm)
+                t = (index + np.arange(n)) / source.fs
+                # The angle integrates the speed sample by sample; readings every 10 ms.
+                steps = 2 * np.pi * rpm / 60 / source.fs
+                theta = angle + np.concatenate([[0.0], np.cumsum(steps[:-1])])  # at t[k]
+                while next_reading <= t[-1]:
+                    k = min(int(round((next_reading - t[0]) * source.fs)), n - 1)
+                    rns = START_NS + round(t[k] * 1e9)
+                    omega = 2 * np.pi * rpm[k] / 60
+                    js = joint_t(
+                        header=header_t(stamp=stamp(rns), frame_id=''), name=['input_shaft'],
+                        position=np.array([theta[k]]), velocity=np.array([omega]),
+                        effort=np.array([], dtype=np.float64),
+                    )  # fmt: skip
+                    writer.write(ENCODER_TOPIC, rns, store.serialize_cdr(js, joint_t.__msgtype__))
+                    readings += 1
+                    next_reading += ENCODER_PERIOD_S
+                angle = float(theta[-1] + steps[-1])
+            index += n
+            blocks += 1
+    except SourceError as exc:
+        raise BagError(str(exc)) from None
+    finally:
+        writer.close()
+    return ImportSummary(
+        out, index / source.fs, blocks, [c.name for c in kept], source.fs, readings
+    )
