@@ -114,3 +114,21 @@ def test_without_any_speed_the_replay_still_reports_and_says_what_is_missing(tmp
     assert report['channels']['accel_x']['rms_overall'] > 1.0  # band levels need no speed
     assert any('--speed-rpm' in p for p in report['problems'])
     assert 'Traceback' not in stderr
+
+
+@pytest.mark.parametrize(
+    ('fs', 'block'),
+    [(25600.0, 256), (48000.0, 1000), (51200.0, 16384), (102400.0, 4096), (48000.0, 333)],
+)
+def test_every_rate_and_block_size_replays_a_short_bag(tmp_path, fs, block):
+    from corpus import Case, write_case
+
+    from gerotor_ros.bag.model_compare import operating_point
+    from gerotor_ros.bag.replay import replay_bag
+
+    case = Case('healthy', 1300.0, seconds=2.0, onset_s=1.0, fs=fs, block=block, seed=21)
+    result, contents = replay_bag(write_case(case, tmp_path / 'bag'))
+    assert operating_point(result)['input_speed_rpm'] == pytest.approx(1300.0, rel=1e-3)
+    assert result.alerts == [] and result.problems == [] and contents.problems == []
+    assert set(result.channels['accel_x'].tsa) == {'input', 'idle', 'output'}
+    assert result.blocks == int(2.0 * fs) // block
