@@ -4,6 +4,8 @@
     channels: [accel_x, accel_y, mic]
     angle_source: auto
     speed_rpm: 0.0
+    tacholess_order: 0.0
+    max_speed_rpm: 6000.0
     tach_channel: tach
     pulses_per_rev: 1
     tach_low_v: 1.5

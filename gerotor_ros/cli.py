@@ -359,7 +359,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     replay.add_argument(
         '--angle-source',
-        choices=['auto', 'tach', 'encoder', 'constant'],
+        choices=['auto', 'tach', 'encoder', 'constant', 'tacholess'],
         help='where the shaft angle comes from (default: the tsa parameter, auto)',
     )
 

@@ -107,9 +107,19 @@ def test_without_tach_or_encoder_a_given_constant_speed_is_used_and_said(tmp_pat
     assert report['channels']['accel_x']['tsa']['input']['mesh_h1'] == pytest.approx(1.5, rel=0.02)
 
 
+def test_without_tach_encoder_or_speed_the_mesh_line_of_the_configured_train_gives_it(tmp_path):
+    _write(tmp_path / 'bare', encoder=False)
+    report, _ = _replay(tmp_path, tmp_path / 'bare')
+    angle = report['angle_source']
+    assert angle['source'] == 'tacholess' and angle['order'] == PINION
+    assert angle['channel'] == 'accel_x' and angle['tracked_fraction'] > 0.9
+    assert report['operating_point']['input_speed_rpm'] == pytest.approx(RPM, rel=5e-3)
+    assert report['channels']['accel_x']['tsa']['input']['mesh_h1'] == pytest.approx(1.5, rel=0.05)
+
+
 def test_without_any_speed_the_replay_still_reports_and_says_what_is_missing(tmp_path):
     _write(tmp_path / 'bare', encoder=False)
-    report, stderr = _replay(tmp_path, tmp_path / 'bare')
+    report, stderr = _replay(tmp_path, tmp_path / 'bare', '--angle-source', 'constant')
     assert report['operating_point']['input_speed_rpm'] is None
     assert report['channels']['accel_x']['rms_overall'] > 1.0  # band levels need no speed
     assert any('--speed-rpm' in p for p in report['problems'])
@@ -132,3 +142,52 @@ def test_every_rate_and_block_size_replays_a_short_bag(tmp_path, fs, block):
     assert result.alerts == [] and result.problems == [] and contents.problems == []
     assert set(result.channels['accel_x'].tsa) == {'input', 'idle', 'output'}
     assert result.blocks == int(2.0 * fs) // block
+
+
+def _rig_pipelines(scenario: str, seconds: float):
+    """Run a sim_rig scenario through the pipeline twice: with its tach, and without."""
+    import dataclasses
+
+    from gerotor_ros.core.monitoring.pipeline import MonitoringPipeline
+    from gerotor_ros.core.params import load_params_file
+    from gerotor_ros.nodes.sim_rig import SPECS, build_rig
+    from gerotor_ros.paths import config_dir, scenario_file
+
+    values = load_params_file(config_dir() / 'sim_rig.yaml', 'sim_rig')
+    values.update(load_params_file(scenario_file(scenario), 'sim_rig'))
+    rig = build_rig(SPECS.validate(values))
+    info = rig.stream_info()
+    keep = [i for i, c in enumerate(info.channels) if c.name != 'tach']
+    bare = dataclasses.replace(info, channels=tuple(info.channels[i] for i in keep))
+    with_tach, without = MonitoringPipeline(keep_frames=True), MonitoringPipeline(keep_frames=True)
+    with_tach.add_info(info)
+    without.add_info(bare)
+    for _ in range(int(seconds * info.sample_rate_hz / info.block_size)):
+        stamp = round(rig.next_index * 1e9 / info.sample_rate_hz)
+        block = np.asarray(rig.next_block().samples, dtype='<f4')
+        with_tach.add_block(stamp, info.channel_names, block)
+        without.add_block(stamp, bare.channel_names, np.ascontiguousarray(block[:, keep]))
+    return with_tach.finish(), without.finish()
+
+
+def test_without_tach_the_speed_is_tracked_from_the_mesh_line_at_constant_speed():
+    tach, tacholess = _rig_pipelines('healthy_700', 5.0)
+    assert tacholess.angle['source'] == 'tacholess' and tacholess.angle['tracked_fraction'] == 1.0
+    speeds = dict(tach.speeds)
+    common = [t for t, _ in tacholess.speeds if t in speeds]
+    assert len(common) >= 10
+    for t, rpm in tacholess.speeds:
+        if t in speeds:
+            assert rpm == pytest.approx(speeds[t], rel=5e-3)
+    for shaft in ('input', 'idle', 'output'):
+        a, b = tach.channels['accel_x'].tsa[shaft], tacholess.channels['accel_x'].tsa[shaft]
+        for key in ('mesh_h1', 'mesh_h2', 'mesh_h3'):
+            assert b.values[key] == pytest.approx(a.values[key], rel=0.05), (shaft, key)
+
+
+def test_without_tach_the_speed_is_tracked_through_the_run_up():
+    tach, tacholess = _rig_pipelines('runup_700_3000', 12.0)
+    speeds = dict(tach.speeds)
+    pairs = [(rpm, speeds[t]) for t, rpm in tacholess.speeds if t in speeds]
+    assert len(pairs) >= 30 and max(s for _, s in pairs) > 1300.0
+    assert max(abs(a / b - 1) for a, b in pairs) < 5e-3

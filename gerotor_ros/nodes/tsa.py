@@ -52,23 +52,31 @@ class TsaNode(GerotorNode):
         self.frames_out = 0
         self.last_speed = float('nan')
         self.input = StreamInput(self, self._on_segment, self._on_block, self._on_gap)
-        self._encoder_sub = None
-        if self.params['angle_source'] in ('encoder', 'auto'):
-            self._encoder_sub = self.create_subscription(
-                JointState, 'encoder/joint_states', self._on_encoder, qos.STREAM
-            )
+        self._encoder_sub: Any = None
+        if self.params['angle_source'] == 'encoder':
+            self._subscribe_encoder(True)
 
     def _pub(self, topic: str, kind: type) -> Any:
         if topic not in self.pubs:
             self.pubs[topic] = self.create_publisher(kind, topic, qos.STREAM)
         return self.pubs[topic]
 
+    def _subscribe_encoder(self, wanted: bool) -> None:
+        # Subscribed only while the encoder is the angle source: a simulator publishes 500
+        # readings a second, which would cost this node CPU for nothing.
+        if wanted and self._encoder_sub is None:
+            self._encoder_sub = self.create_subscription(
+                JointState, 'encoder/joint_states', self._on_encoder, qos.STREAM
+            )
+        elif not wanted and self._encoder_sub is not None:
+            self.destroy_subscription(self._encoder_sub)
+            self._encoder_sub = None
+
     def _on_segment(self, info: StreamInfo) -> None:
         # auto takes the encoder only when a source publishes it (and there is no tach).
-        encoders = self._encoder_sub is not None and (
-            self.count_publishers(self._encoder_sub.topic_name) > 0
-        )
+        encoders = self.count_publishers('encoder/joint_states') > 0  # expanded in the ns
         self.processor = TsaProcessor(self.params, info, encoder_available=encoders)
+        self._subscribe_encoder(self.processor.source == 'encoder')
         for problem in self.processor.problems:
             self.report_error(problem, 'configuration')
         self.get_logger().info(

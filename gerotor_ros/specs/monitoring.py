@@ -10,14 +10,16 @@ from gerotor_ros.core.params import ParamSet, ParamSpec
 from gerotor_ros.core.stream import StreamInfo
 from gerotor_ros.specs.shared import GEAR_TRAIN_SPECS, TACH_SPECS
 
-ANGLE_SOURCES = ('auto', 'tach', 'encoder', 'constant')
+ANGLE_SOURCES = ('auto', 'tach', 'encoder', 'constant', 'tacholess')
 """Where the input-shaft angle can come from (``angle_source``)."""
 
 TSA_SPECS = ParamSet(
     [
         ParamSpec('channels', ['accel_x', 'accel_y', 'mic'], '', 'Channels to monitor (others are ignored)'),
-        ParamSpec('angle_source', 'auto', '', 'Input-shaft angle: auto (the tach channel, else encoder/joint_states, else a constant speed_rpm), or one of them', choices=ANGLE_SOURCES),
+        ParamSpec('angle_source', 'auto', '', 'Input-shaft angle: auto (the tach channel, else encoder/joint_states, else a constant speed_rpm, else tacholess), or one of them', choices=ANGLE_SOURCES),
         ParamSpec('speed_rpm', 0.0, 'rpm', 'Constant input speed of a recording without tach or encoder (0 = unknown)', 0.0, 1e5),
+        ParamSpec('tacholess_order', 0.0, '', 'Order (cycles per input revolution) of the line tracked without tach; 0 = the mesh, teeth[0]', 0.0, 1000.0),
+        ParamSpec('max_speed_rpm', 6000.0, 'rpm', 'Highest input speed the tacholess search considers', 10.0, 1e5),
         *TACH_SPECS,
         *GEAR_TRAIN_SPECS,
         ParamSpec('samples_per_rev', 1024, '', 'Angle-domain samples per shaft revolution', 64, 16384),

@@ -94,6 +94,7 @@ class TsaProcessor:
         self.problems: list[str] = []
         self.source = resolve_angle_source(params, info, encoder_available)
         self._tach_column: int | None = None
+        self._line_column: int | None = None
         if self.source == 'tach':
             if params['tach_channel'] in self.columns:
                 self._tach_column = self.columns[params['tach_channel']]
@@ -102,16 +103,25 @@ class TsaProcessor:
                     f'no tach channel {params["tach_channel"]!r} in daq/info '
                     f'{info.channel_names}: no shaft speed'
                 )
+        elif self.source == 'tacholess':
+            # The line is tracked on the first configured channel the stream has (every
+            # part of a parallel replay tracks the same one, so they share one angle).
+            if wanted:
+                self._line_column = self.columns[wanted[0]]
+                self.line_channel = wanted[0]
+            else:
+                self.problems.append('no monitored channel to track the shaft speed on')
         elif self.source == 'constant' and not params['speed_rpm'] > 0:
             self.problems.append(
-                'no tach channel, no encoder readings and no speed_rpm: no shaft speed '
-                '(give the constant speed: gerotor replay --speed-rpm, or tsa speed_rpm)'
+                'angle_source constant needs speed_rpm > 0: no shaft speed '
+                '(gerotor replay --speed-rpm, or the tsa parameter speed_rpm)'
             )
         self._origin: int | None = None  # stream index of the monitors' sample 0
         self._build()
 
     def _build(self) -> None:
         from gerotor_ros.core.monitor import AngleSource, ChannelMonitor
+        from gerotor_ros.core.signal.tacholess import TachlessTracker
 
         p = self.params
         self.angle: AngleSource = AngleSource(
@@ -120,6 +130,10 @@ class TsaProcessor:
         self.monitors: dict[str, ChannelMonitor] = {
             n: ChannelMonitor(self.fs, self.config, self.angle) for n in self.channels
         }
+        self.tracker: TachlessTracker | None = None
+        if self._line_column is not None:
+            order = p['tacholess_order'] or float(self.config.teeth[0])
+            self.tracker = TachlessTracker(self.fs, order, p['min_speed_rpm'], p['max_speed_rpm'])
         self._samples = 0  # samples since the (re)start, for the constant-speed knots
         if self.source == 'constant' and p['speed_rpm'] > 0:
             self.angle.add_encoder(np.array([0.0]), np.array([0.0]))
@@ -130,6 +144,10 @@ class TsaProcessor:
         if self.source == 'tach':
             quality['channel'] = self.params['tach_channel']
             quality['pulses'] = self.angle.pulses
+        if self.tracker is not None:
+            quality['channel'] = self.line_channel
+            quality['order'] = self.tracker.order
+            quality['tracked_fraction'] = self.tracker.tracked_fraction
         if self.source == 'constant':
             quality['speed_rpm'] = self.params['speed_rpm']
         return quality
@@ -185,6 +203,10 @@ class TsaProcessor:
         origin = index if self._origin is None else self._origin
         if self._tach_column is not None:
             self.angle.add_tach(data[:, self._tach_column])
+        elif self.tracker is not None and self._line_column is not None:
+            t, theta = self.tracker.add(data[:, self._line_column])
+            if t.size:
+                self.angle.add_encoder(t, theta)
         elif self.source == 'constant' and self.params['speed_rpm'] > 0:
             self._samples += data.shape[0]
             t_end = self._samples / self.fs
@@ -213,8 +235,8 @@ class TsaProcessor:
 def resolve_angle_source(params: Params, info: StreamInfo, encoder_available: bool) -> str:
     """Return the angle source in force (``auto``: the first that the stream offers).
 
-    The order for ``auto``: the tach channel, encoder readings, a constant ``speed_rpm``
-    (without one the stream has no shaft speed, which the processor reports).
+    The order for ``auto``: the tach channel, encoder readings, a given constant
+    ``speed_rpm``, the tacholess estimate from the vibration.
     """
     source = str(params['angle_source'])
     if source != 'auto':
@@ -223,7 +245,9 @@ def resolve_angle_source(params: Params, info: StreamInfo, encoder_available: bo
         return 'tach'
     if encoder_available:
         return 'encoder'
-    return 'constant'
+    if params['speed_rpm'] > 0:
+        return 'constant'
+    return 'tacholess'
 
 
 def band_list(params: Params) -> list[Band]:
