@@ -55,51 +55,17 @@ def sim_rig_cases(tmp: Path) -> list[tuple[str, Path, dict[str, float]]]:
 
 
 def write_rig_bag(rig, seconds: float, path: Path) -> None:
-    import json
+    from bagtools import write_stream_bag
 
-    from rosbags.rosbag2 import StoragePlugin, Writer
-    from rosbags.typesys import Stores, get_typestore
-
-    store = get_typestore(Stores.ROS2_KILTED)
-    pc2 = store.types['sensor_msgs/msg/PointCloud2']
-    field = store.types['sensor_msgs/msg/PointField']
-    header = store.types['std_msgs/msg/Header']
-    stamp_t = store.types['builtin_interfaces/msg/Time']
-    string = store.types['std_msgs/msg/String']
     info = rig.stream_info()
-    names = info.channel_names
-    fields = [field(name=n, offset=4 * i, datatype=7, count=1) for i, n in enumerate(names)]
     t0 = 1_760_000_000 * 10**9
-    with Writer(path, version=8, storage_plugin=StoragePlugin.MCAP) as writer:
-        ic = writer.add_connection('/gerotor/daq/info', 'std_msgs/msg/String', typestore=store)
-        fc = writer.add_connection(
-            '/gerotor/daq/frames', 'sensor_msgs/msg/PointCloud2', typestore=store
-        )
-        writer.write(
-            ic,
-            t0 - 1,
-            store.serialize_cdr(
-                string(data=json.dumps(json.loads(info.to_json()))), 'std_msgs/msg/String'
-            ),
-        )
+
+    def blocks():
         for _ in range(int(seconds * info.sample_rate_hz / info.block_size)):
-            index = rig.next_index
-            block = np.ascontiguousarray(rig.next_block().samples, dtype='<f4')
-            stamp = t0 + round(index * 1e9 / info.sample_rate_hz)
-            msg = pc2(
-                header=header(
-                    stamp=stamp_t(sec=stamp // 10**9, nanosec=stamp % 10**9), frame_id='rig'
-                ),
-                height=1,
-                width=block.shape[0],
-                fields=fields,
-                is_bigendian=False,
-                point_step=4 * len(names),
-                row_step=4 * len(names) * block.shape[0],
-                data=block.view(np.uint8).ravel(),
-                is_dense=True,
-            )
-            writer.write(fc, stamp, store.serialize_cdr(msg, 'sensor_msgs/msg/PointCloud2'))
+            stamp = t0 + round(rig.next_index * 1e9 / info.sample_rate_hz)
+            yield stamp, rig.next_block().samples
+
+    write_stream_bag(path, info.to_json(), info.channel_names, blocks(), t0)
 
 
 def main() -> None:

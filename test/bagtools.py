@@ -98,3 +98,34 @@ def write_bag(
                 is_dense=True,
             )
             writer.write(frames, stamp, store.serialize_cdr(msg, PointCloud2.__msgtype__))
+
+
+def write_stream_bag(path: Path, info_json: str, names, stamped_blocks, t0_ns: int) -> Path:
+    """Write ``daq/info`` and stamped ``daq/frames`` blocks (n, channels) with rosbags only.
+
+    ``stamped_blocks`` yields (stamp in ns, float32 block); ``daq/info`` is logged at
+    ``t0_ns - 1``.
+    """
+    store = get_typestore(Stores.ROS2_KILTED)
+    pc2 = store.types['sensor_msgs/msg/PointCloud2']
+    field = store.types['sensor_msgs/msg/PointField']
+    header = store.types['std_msgs/msg/Header']
+    stamp_t = store.types['builtin_interfaces/msg/Time']
+    string = store.types['std_msgs/msg/String']
+    fields = [field(name=n, offset=4 * i, datatype=7, count=1) for i, n in enumerate(names)]
+    step = 4 * len(names)
+    with Writer(path, version=8, storage_plugin=StoragePlugin.MCAP) as writer:
+        info = writer.add_connection('/gerotor/daq/info', 'std_msgs/msg/String', typestore=store)
+        frames = writer.add_connection(
+            '/gerotor/daq/frames', 'sensor_msgs/msg/PointCloud2', typestore=store
+        )
+        writer.write(
+            info, t0_ns - 1, store.serialize_cdr(string(data=info_json), 'std_msgs/msg/String')
+        )
+        for stamp, block in stamped_blocks:
+            block = np.ascontiguousarray(block, dtype='<f4')
+            msg = pc2(header=header(stamp=stamp_t(sec=stamp // 10**9, nanosec=stamp % 10**9), frame_id='lab'),
+                      height=1, width=block.shape[0], fields=fields, is_bigendian=False, point_step=step,
+                      row_step=step * block.shape[0], data=block.view(np.uint8).ravel(), is_dense=True)  # fmt: skip
+            writer.write(frames, stamp, store.serialize_cdr(msg, 'sensor_msgs/msg/PointCloud2'))
+    return path

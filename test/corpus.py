@@ -25,8 +25,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from rosbags.rosbag2 import StoragePlugin, Writer
-from rosbags.typesys import Stores, get_typestore
 from scipy import signal as sps
 
 T0_NS = 1_750_000_000 * 10**9
@@ -165,13 +163,9 @@ def generate(case: Case) -> tuple[list[str], np.ndarray]:
 
 def write_case(case: Case, path: Path) -> Path:
     """Write ``case`` as a contract bag (daq/info + daq/frames) at ``path``; return it."""
+    from bagtools import write_stream_bag
+
     names, samples = generate(case)
-    store = get_typestore(Stores.ROS2_KILTED)
-    pc2 = store.types['sensor_msgs/msg/PointCloud2']
-    field_t = store.types['sensor_msgs/msg/PointField']
-    header = store.types['std_msgs/msg/Header']
-    stamp_t = store.types['builtin_interfaces/msg/Time']
-    string = store.types['std_msgs/msg/String']
     info = {
         'sample_rate_hz': case.fs,
         'block_size': case.block,
@@ -180,37 +174,14 @@ def write_case(case: Case, path: Path) -> Path:
         'gear_teeth': list(case.teeth),
         'rotor_lobes': case.lobes,
     }
-    fields = [field_t(name=n, offset=4 * i, datatype=7, count=1) for i, n in enumerate(names)]
-    with Writer(path, version=8, storage_plugin=StoragePlugin.MCAP) as writer:
-        info_conn = writer.add_connection(
-            '/gerotor/daq/info', 'std_msgs/msg/String', typestore=store
+    blocks = (
+        (
+            T0_NS + round(k * case.block * 1e9 / case.fs),
+            samples[k * case.block : (k + 1) * case.block],
         )
-        frames = writer.add_connection(
-            '/gerotor/daq/frames', 'sensor_msgs/msg/PointCloud2', typestore=store
-        )
-        writer.write(
-            info_conn,
-            T0_NS - 1,
-            store.serialize_cdr(string(data=json.dumps(info)), 'std_msgs/msg/String'),
-        )
-        for k in range(samples.shape[0] // case.block):
-            stamp = T0_NS + round(k * case.block * 1e9 / case.fs)
-            block = np.ascontiguousarray(samples[k * case.block : (k + 1) * case.block])
-            msg = pc2(
-                header=header(
-                    stamp=stamp_t(sec=stamp // 10**9, nanosec=stamp % 10**9), frame_id='lab'
-                ),
-                height=1,
-                width=case.block,
-                fields=fields,
-                is_bigendian=False,
-                point_step=8,
-                row_step=8 * case.block,
-                data=block.view(np.uint8).ravel(),
-                is_dense=True,
-            )
-            writer.write(frames, stamp, store.serialize_cdr(msg, 'sensor_msgs/msg/PointCloud2'))
-    return path
+        for k in range(samples.shape[0] // case.block)
+    )
+    return write_stream_bag(path, json.dumps(info), names, blocks, T0_NS)
 
 
 def corpus(quick: bool = False) -> list[Case]:
