@@ -11,8 +11,9 @@ the stream), and alarm level changes are collected as the ``alerts`` of the repo
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -36,6 +37,9 @@ from gerotor_ros.core.monitoring.sequencer import (
 from gerotor_ros.core.signal.bands import power_spectrum
 from gerotor_ros.core.stream import StreamInfo
 from gerotor_ros.specs import MonitoringParams
+
+if TYPE_CHECKING:  # the compiled kernels load only where the tsa processor is built
+    from gerotor_ros.core.monitor import TsaFeatures
 
 FloatArray = NDArray[np.float64]
 
@@ -72,7 +76,7 @@ class ChannelSummary:
     power: FloatArray | None = None
     freqs: FloatArray | None = None
     spectra: int = 0
-    tsa: dict[str, Any] = field(default_factory=dict)
+    tsa: dict[str, TsaFeatures] = field(default_factory=dict)
     dba_energy: float = 0.0
     dba_frames: int = 0
 
@@ -456,7 +460,7 @@ class MonitoringPipeline:
 
 def run_stream(
     info: StreamInfo,
-    blocks: Any,
+    blocks: Iterable[tuple[int, NDArray[np.floating]]],
     params: MonitoringParams | None = None,
 ) -> PipelineResult:
     """Feed an iterable of (stamp_ns, block) of stream ``info`` through the pipeline."""

@@ -34,6 +34,7 @@ from gerotor_ros.core.detect import (
 )
 from gerotor_ros.core.errors import ParameterError
 from gerotor_ros.core.monitoring.baseline import load_baseline
+from gerotor_ros.core.monitoring.sequencer import Gap
 from gerotor_ros.core.params import split_list
 from gerotor_ros.core.signal.bands import Band, BandRmsTracker
 from gerotor_ros.core.stream import StreamInfo
@@ -162,7 +163,7 @@ class TsaProcessor:
         self._origin = None
         self._build()
 
-    def gap(self, gap: Any) -> None:
+    def gap(self, gap: Gap) -> None:
         """Handle a gap: pulses and samples are missing, so tracking restarts after it."""
         self.restart()
 
@@ -330,7 +331,7 @@ class BandProcessor:
         suffix = unit_suffix(self.units[channel])
         return [k if k == 'dba' else f'{k}_{suffix}' for k in self._keys[channel]]
 
-    def gap(self, gap: Any) -> None:
+    def gap(self, gap: Gap) -> None:
         """Handle a gap of ``gap.missing`` samples: framing restarts after it."""
         for tracker, _, _ in self.groups:
             tracker.skip(gap.missing)
