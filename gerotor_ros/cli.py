@@ -126,7 +126,7 @@ def _cmd_bag_import(args: argparse.Namespace) -> int:
     from gerotor_ros.bag.importer import import_recording
 
     summary = import_recording(
-        Path(args.file),
+        [Path(f) for f in args.files],
         Path(args.out),
         args.channel_map,
         sample_rate_hz=args.sample_rate_hz,
@@ -307,7 +307,10 @@ def build_parser() -> argparse.ArgumentParser:
     imp = bag_sub.add_parser(
         'import', help='a WAV/FLAC, TDMS, CSV or MAT recording into a contract bag'
     )
-    imp.add_argument('file', help='the recording (.wav, .flac, .tdms, .csv, .mat)')
+    imp.add_argument(
+        'files', nargs='+', metavar='FILE',
+        help='the recording(s) (.wav, .flac, .tdms, .csv, .mat); several are joined in order',
+    )  # fmt: skip
     imp.add_argument('--out', required=True, help='bag directory to create')
     imp.add_argument(
         '--channel-map',

@@ -79,6 +79,27 @@ def test_a_sound_file_is_imported_with_its_calibration_and_a_constant_speed(tmp_
     _check(_replay(tmp_path, bag))
 
 
+def test_several_files_are_joined_into_one_continuous_stream(tmp_path):
+    import soundfile
+
+    accel, mic = _signal(4.0)
+    half = accel.size // 2
+    first, second = tmp_path / 'a.wav', tmp_path / 'b.wav'
+    soundfile.write(str(first), accel[:half] / 2.0, int(FS), subtype='FLOAT')
+    soundfile.write(str(second), accel[half:] / 2.0, int(FS), subtype='FLOAT')
+    bag = tmp_path / 'bag'
+    done = subprocess.run([str(BIN / 'gerotor'), 'bag', 'import', str(first), str(second),
+                           '--out', str(bag), '--channel-map', 'accel_x:m/s^2:0:2.0',
+                           '--speed-rpm', str(RPM), '--teeth', str(TEETH), '31', '24'],
+                          capture_output=True, text=True)  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    assert '4.00 s at 25600 Hz' in done.stdout
+    from gerotor_ros.bag.info import bag_info
+
+    assert bag_info(bag)['gaps'] == []
+    _check(_replay(tmp_path, bag))
+
+
 def test_a_tdms_file_with_its_own_rate_is_imported(tmp_path):
     from nptdms import ChannelObject, TdmsWriter
 

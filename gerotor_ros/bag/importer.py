@@ -42,7 +42,7 @@ class ImportSummary:
 
 
 def import_recording(
-    path: Path,
+    path: Path | Sequence[Path],
     out: Path,
     channel_map: Sequence[str],
     *,
@@ -58,8 +58,9 @@ def import_recording(
 
     Parameters
     ----------
-    path : Path
-        WAV/FLAC, TDMS, CSV or MAT file.
+    path : Path or sequence of Path
+        WAV/FLAC, TDMS, CSV or MAT file; several files (same channels and rate) are
+        joined one after the other into one continuous stream.
     out : Path
         Bag directory to create (must not exist).
     channel_map : sequence of str
@@ -89,16 +90,21 @@ def import_recording(
         raise BagError(f'speed must be a positive number of rpm, got {speed_rpm}')
     try:
         channels = parse_channel_map(list(channel_map))
-        source = FileSource(Path(path), channels, block_size, sample_rate_hz)
+        paths = [Path(path)] if isinstance(path, (str, Path)) else [Path(p) for p in path]
+        sources = [FileSource(p, channels, block_size, sample_rate_hz) for p in paths]
     except SourceError as exc:
         raise BagError(str(exc)) from None
+    source = sources[0]
+    rates = {s.fs for s in sources}
+    if len(rates) > 1:
+        raise BagError(f'the files have different sample rates {sorted(rates)}: import them apart')
     names = [c.name for c in channels]
     if speed_channel and speed_channel not in names:
         raise BagError(f'speed channel {speed_channel!r} is not in the channel map {names}')
     data_columns = [i for i, n in enumerate(names) if n != speed_channel]
     if not data_columns:
         raise BagError('the channel map has no data channel besides the speed')
-    extra: dict[str, object] = {'file': str(path)}
+    extra: dict[str, object] = {'file': ', '.join(str(p) for p in paths)}
     if teeth is not None:
         if len(teeth) != 3 or min(teeth) < 1:
             raise BagError(f'teeth are three positive numbers (input idle output), got {teeth}')
@@ -138,7 +144,7 @@ def import_recording(
         return time_t(sec=ns // 10**9, nanosec=ns % 10**9)
 
     try:
-        for raw in source.blocks():
+        for raw in (block for s in sources for block in s.blocks()):
             block = np.ascontiguousarray(raw[:, data_columns], dtype='<f4')
             n = block.shape[0]
             ns = START_NS + round(index * 1e9 / source.fs)
