@@ -221,3 +221,78 @@ def test_a_baseline_file_holds_the_healthy_statistics_and_rules_judge_ratios_to_
     assert rule.status_values()['alert_ratio'] == 2.0
     rule.update(0.6, 10 * level, 1600.0)  # a speed never learned: not judged
     assert np.isnan(rule.judged)
+
+
+def _run(seq, stamps, n=1024):
+    events = []
+    for stamp in stamps:
+        events += seq.add_block(stamp, NAMES, _block(n))
+    return events
+
+
+def test_a_single_absurd_stamp_is_an_outlier_not_the_new_clock():
+    seq = BlockSequencer()
+    seq.add_info(_info())
+    stamps = [_stamp(1024 * k) for k in range(5)]
+    stamps.insert(3, (2**31 - 1) * 10**9)  # one block stamped in 2038
+    events = _run(seq, stamps) + seq.finish()
+    blocks = [e for e in events if isinstance(e, Block)]
+    assert [b.index for b in blocks] == [0, 1024, 2048, 3072, 4096]
+    assert not [e for e in events if isinstance(e, Gap)]
+    assert seq.rejected == {'outlier stamp': 1}
+
+
+def test_a_backward_clock_step_confirmed_by_the_next_blocks_starts_a_segment_dropping_nothing():
+    seq = BlockSequencer()
+    seq.add_info(_info())
+    before = [_stamp(1024 * k) for k in range(10)]
+    after = [before[-1] - 2 * 10**9 + k * round(1024 * 1e9 / FS) for k in range(6)]  # 2 s back
+    events = _run(seq, before + after)
+    blocks = [e for e in events if isinstance(e, Block)]
+    assert len(blocks) == 16 and seq.rejected == {}
+    segments = [e for e in events if isinstance(e, Segment)]
+    assert [s.number for s in segments] == [2]
+    assert [b.index for b in blocks[10:]] == [1024 * k for k in range(6)]
+
+
+def test_a_long_forward_jump_followed_by_the_stream_is_a_gap_after_confirmation():
+    seq = BlockSequencer()
+    seq.add_info(_info())
+    stamps = [_stamp(1024 * k) for k in range(4)] + [
+        _stamp(1024 * k + 10 * 51200) for k in range(4, 9)
+    ]
+    events = _run(seq, stamps)
+    gaps = [e for e in events if isinstance(e, Gap)]
+    assert gaps == [Gap(4096, 10 * 51200)]
+    assert len([e for e in events if isinstance(e, Block)]) == 9
+    # Stamps and lengths only (the recorder, bag info) give the same decisions.
+    counter = BlockSequencer()
+    counter.add_info(_info())
+    counted = [e for s in stamps for e in counter.place(s, 1024)]
+    assert [e for e in counted if isinstance(e, Gap)] == gaps
+
+
+def test_stream_descriptions_are_checked_as_a_whole():
+    import json
+
+    from gerotor_ros.core.errors import SignalError
+
+    good = {'sample_rate_hz': 51200.0, 'block_size': 1024, 'source': 'file',
+            'channels': [{'name': 'accel_x', 'unit': 'm/s^2'}]}  # fmt: skip
+    for change, message in (
+        ({'sample_rate_hz': 1e-300}, 'sample_rate_hz must be a number in'),
+        ({'sample_rate_hz': 1e300}, 'sample_rate_hz must be a number in'),
+        ({'sample_rate_hz': True}, 'sample_rate_hz must be a number in'),
+        ({'block_size': 0}, 'block_size must be an integer'),
+        (
+            {'channels': [{'name': 'accel-x', 'unit': 'm/s^2'}]},
+            "channel name 'accel-x' is not valid",
+        ),
+        ({'channels': [{'name': '../etc', 'unit': 'm/s^2'}]}, 'is not valid'),
+        ({'channels': [{'name': 'a;rm -rf ~', 'unit': 'V'}]}, 'is not valid'),
+    ):
+        with pytest.raises(SignalError, match=message):
+            StreamInfo.from_json(json.dumps({**good, **change}))
+    seq = BlockSequencer()
+    (rejected,) = seq.add_info_json(json.dumps({**good, 'sample_rate_hz': 1e-300}))
+    assert rejected.kind == 'bad daq/info' and seq.info is None

@@ -19,7 +19,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from gerotor_ros.core.errors import GerotorError
-from gerotor_ros.core.stream import ChannelInfo, StreamInfo
+from gerotor_ros.core.stream import ChannelInfo, StreamInfo, check_channel_name
 
 FloatArray = NDArray[np.float64]
 
@@ -77,6 +77,10 @@ def parse_channel_map(entries: Sequence[str]) -> list[ChannelSpec]:
             raise SourceError(
                 f'channel map entry {entry!r}: scale and sensitivity must be numbers'
             ) from None
+        try:
+            check_channel_name(parts[0])
+        except GerotorError as exc:
+            raise SourceError(f'channel map entry {entry!r}: {exc}') from None
         out.append(ChannelSpec(parts[0], parts[1], parts[2], scale, sens))
     names = [c.name for c in out]
     if not out or len(set(names)) != len(names):

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
@@ -11,6 +12,25 @@ from gerotor_ros.core.errors import SignalError
 
 SOURCES = ('sim', 'nidaqmx', 'sounddevice', 'file')
 """Allowed values of :attr:`StreamInfo.source`."""
+
+SAMPLE_RATE_RANGE_HZ = (100.0, 1e7)
+"""Sample rates a DAQ stream may have: below, no monitor has a frame; above, no DAQ."""
+
+MAX_BLOCK_SIZE = 1 << 20
+"""Largest block a stream may announce (samples)."""
+
+CHANNEL_NAME = re.compile(r'[A-Za-z][A-Za-z0-9_]{0,62}')
+"""A channel name becomes a topic name token (``band_rms/<channel>``): letters, digits,
+underscores, starting with a letter."""
+
+
+def check_channel_name(name: str) -> None:
+    """Raise :class:`SignalError` unless ``name`` can be a channel (and topic) name."""
+    if not isinstance(name, str) or not CHANNEL_NAME.fullmatch(name):
+        raise SignalError(
+            f'channel name {name!r} is not valid: use letters, digits and underscores, '
+            'starting with a letter (it becomes part of topic names)'
+        )
 
 
 @dataclass(frozen=True)
@@ -87,11 +107,25 @@ class StreamInfo:
         if missing:
             raise SignalError(f'daq/info lacks {", ".join(missing)}')
         fs = document.pop('sample_rate_hz')
-        if not isinstance(fs, (int, float)) or not math.isfinite(fs) or fs <= 0:
-            raise SignalError(f'daq/info sample_rate_hz must be a positive number, got {fs!r}')
+        low, high = SAMPLE_RATE_RANGE_HZ
+        if (
+            isinstance(fs, bool)
+            or not isinstance(fs, (int, float))
+            or not math.isfinite(fs)
+            or not low <= fs <= high
+        ):
+            raise SignalError(
+                f'daq/info sample_rate_hz must be a number in [{low:g}, {high:g}] Hz, got {fs!r}'
+            )
         block = document.pop('block_size')
-        if not isinstance(block, int) or block <= 0:
-            raise SignalError(f'daq/info block_size must be a positive integer, got {block!r}')
+        if (
+            isinstance(block, bool)
+            or not isinstance(block, int)
+            or not 0 < block <= MAX_BLOCK_SIZE
+        ):
+            raise SignalError(
+                f'daq/info block_size must be an integer in [1, {MAX_BLOCK_SIZE}], got {block!r}'
+            )
         raw_channels = document.pop('channels')
         if not isinstance(raw_channels, list) or not raw_channels:
             raise SignalError('daq/info channels must be a non-empty list')
@@ -99,6 +133,7 @@ class StreamInfo:
         for entry in raw_channels:
             if not isinstance(entry, dict) or 'name' not in entry or 'unit' not in entry:
                 raise SignalError(f'daq/info channel entry needs name and unit, got {entry!r}')
+            check_channel_name(entry['name'])
             channels.append(
                 ChannelInfo(
                     str(entry['name']),

@@ -431,6 +431,7 @@ class MonitoringPipeline:
         SignalError
             If no stream description was ever applied.
         """
+        self._handle(self.sequencer.finish())
         self._flush()
         if self.first_info is None:
             raise SignalError('no daq/info: the frames cannot be interpreted')

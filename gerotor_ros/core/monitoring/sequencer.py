@@ -70,6 +70,16 @@ class Rejected:
 
 Event = Segment | Gap | Block | Rejected
 
+JUMP_S = 1.0
+"""A block stamped this much away from where the stream should be is held until confirmed."""
+
+CONFIRM_BLOCKS = 3
+"""Contiguous blocks after a stamp jump that make it the new clock."""
+
+
+def _length(data: NDArray[np.float32] | int) -> int:
+    return data if isinstance(data, int) else int(data.shape[0])
+
 
 class StreamClock:
     """Stamp <-> sample index of one segment, and where the next block should start.
@@ -127,6 +137,7 @@ class BlockSequencer:
         self.rejected: dict[str, int] = {}
         self.last_rejection = ''
         self._held: deque[tuple[int, list[str], NDArray[np.float32]]] = deque()
+        self._suspects: list[tuple[int, NDArray[np.float32] | int]] = []
 
     def add_info_json(self, text: str) -> list[Event]:
         """Parse a ``daq/info`` JSON text and apply it (see :meth:`add_info`)."""
@@ -146,6 +157,7 @@ class BlockSequencer:
             return []
         self.info = info
         self.clock = StreamClock(info.sample_rate_hz)
+        self._suspects = []
         self.segments += 1
         events: list[Event] = [Segment(info, self.segments)]
         held, self._held = self._held, deque()
@@ -194,12 +206,40 @@ class BlockSequencer:
         """Place a checked block, or just a block length (samples), in the stream.
 
         Tools that only count (the recorder, ``bag info``) pass the length: they get the
-        same gaps and out-of-order rejections as the nodes, without decoding samples.
+        same gaps and rejections as the nodes, without decoding samples. A block whose
+        stamp jumps more than ``JUMP_S`` from where the stream should be is held: if the
+        stream goes on where it was, the block was a stamp outlier and is rejected; if
+        ``CONFIRM_BLOCKS`` blocks follow it contiguously, the clock really jumped: forward
+        is a gap, backward starts a new segment (nothing is dropped).
         """
         clock = self.clock
         if clock is None:
             return []
-        n = data if isinstance(data, int) else data.shape[0]
+        if clock.t0_ns is None:
+            return self._accept(stamp_ns, data)
+        index = clock.index_of(stamp_ns)
+        if self._suspects:
+            last_stamp, last_data = self._suspects[-1]
+            last_end = clock.index_of(last_stamp) + _length(last_data)
+            if index == last_end:
+                self._suspects.append((stamp_ns, data))
+                if len(self._suspects) >= CONFIRM_BLOCKS:
+                    return self._confirm_jump()
+                return []
+            events = self._drop_suspects()
+            return events + self.place(stamp_ns, data)
+        if abs(index - clock.next_index) > JUMP_S * clock.fs:
+            self._suspects = [(stamp_ns, data)]
+            return []
+        return self._accept(stamp_ns, data)
+
+    def finish(self) -> list[Event]:
+        """Return what is still held at the end of the stream (unconfirmed jumps: rejected)."""
+        return self._drop_suspects()
+
+    def _accept(self, stamp_ns: int, data: NDArray[np.float32] | int) -> list[Event]:
+        clock = self.clock
+        assert clock is not None
         index = clock.index_of(stamp_ns)
         if index < clock.next_index:
             return [
@@ -214,11 +254,36 @@ class BlockSequencer:
             self.gaps += 1
             self.missing_samples += index - clock.next_index
             events.append(Gap(clock.next_index, index - clock.next_index))
-        clock.next_index = index + n
+        clock.next_index = index + _length(data)
         self.blocks += 1
         if not isinstance(data, int):
             events.append(Block(index, stamp_ns, data))
         return events
+
+    def _confirm_jump(self) -> list[Event]:
+        clock = self.clock
+        assert clock is not None and self.info is not None
+        held, self._suspects = self._suspects, []
+        events: list[Event] = []
+        if clock.index_of(held[0][0]) < clock.next_index:
+            # The source clock stepped back: a new segment, its samples counted afresh.
+            self.clock = StreamClock(self.info.sample_rate_hz)
+            self.segments += 1
+            events.append(Segment(self.info, self.segments))
+        for stamp_ns, data in held:
+            events += self._accept(stamp_ns, data)
+        return events
+
+    def _drop_suspects(self) -> list[Event]:
+        held, self._suspects = self._suspects, []
+        return [
+            self._reject(
+                'outlier stamp',
+                f'block stamped {stamp_ns} ns is off the stream clock by more than '
+                f'{JUMP_S:g} s and the stream did not follow it: dropped',
+            )
+            for stamp_ns, _ in held
+        ]
 
     def index_to_ns(self, index: int) -> int:
         """Return the stamp (ns) of sample ``index`` of the current segment."""
