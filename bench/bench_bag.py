@@ -26,14 +26,15 @@ import time
 from pathlib import Path
 
 import numpy as np
-from rosbags.rosbag2 import StoragePlugin, Writer
-from rosbags.typesys import Stores, get_typestore
 
 from gerotor_ros.core.model import SpeedProfile
 from gerotor_ros.core.model_params import ModelParams
 from gerotor_ros.core.rig import SimulatedRig
 from gerotor_ros.core.sensors import SensorParams
 from gerotor_ros.ros.runtime import FAST_DISCOVERY_PROFILE
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'test'))
+from bagtools import write_stream_bag  # noqa: E402
 
 BIN = Path(sys.executable).parent
 CONFIG = Path(__file__).resolve().parents[1] / 'config'
@@ -42,28 +43,13 @@ NAMES = ['accel_x', 'accel_y', 'mic', 'tach']
 
 
 def write_bag(path: Path, seconds: float, blocks: list[np.ndarray], info_json: str) -> None:
-    store = get_typestore(Stores.ROS2_KILTED)
-    pc2 = store.types['sensor_msgs/msg/PointCloud2']
-    field = store.types['sensor_msgs/msg/PointField']
-    header = store.types['std_msgs/msg/Header']
-    stamp_t = store.types['builtin_interfaces/msg/Time']
-    string = store.types['std_msgs/msg/String']
-    fields = [field(name=n, offset=4 * i, datatype=7, count=1) for i, n in enumerate(NAMES)]
+    """Write ``seconds`` of the (repeated) blocks as a contract bag, with rosbags only."""
     t0 = 1_700_000_000 * 10**9
-    with Writer(path, version=8, storage_plugin=StoragePlugin.MCAP) as writer:
-        info = writer.add_connection('/gerotor/daq/info', 'std_msgs/msg/String', typestore=store)
-        frames = writer.add_connection(
-            '/gerotor/daq/frames', 'sensor_msgs/msg/PointCloud2', typestore=store
-        )
-        writer.write(
-            info, t0 - 1, store.serialize_cdr(string(data=info_json), 'std_msgs/msg/String')
-        )
-        for k in range(int(seconds * FS / BLOCK)):
-            stamp = t0 + round(k * BLOCK * 1e9 / FS)
-            msg = pc2(header=header(stamp=stamp_t(sec=stamp // 10**9, nanosec=stamp % 10**9), frame_id='b'),
-                      height=1, width=BLOCK, fields=fields, is_bigendian=False, point_step=16,
-                      row_step=16 * BLOCK, data=blocks[k % len(blocks)].view(np.uint8).ravel(), is_dense=True)  # fmt: skip
-            writer.write(frames, stamp, store.serialize_cdr(msg, 'sensor_msgs/msg/PointCloud2'))
+    stamped = (
+        (t0 + round(k * BLOCK * 1e9 / FS), blocks[k % len(blocks)])
+        for k in range(int(seconds * FS / BLOCK))
+    )
+    write_stream_bag(path, info_json, NAMES, stamped, t0)
 
 
 def tree_rss_mib(root: int) -> float:
