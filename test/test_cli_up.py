@@ -133,12 +133,10 @@ def test_a_first_run_with_an_empty_numba_cache_loses_no_block_in_any_monitor(ros
         bag, topics=['/gerotor/monitor/accel_x', '/gerotor/band_rms/accel_x']
     ):
         counts[msg.topic] = counts.get(msg.topic, 0) + 1
-    # 4 s in frames of 0.16 s (band_rms): all 25. tsa's 0.32 s frames wait until the
-    # shaft angle over them is final (two tach pulses past their end): the last of the 12
-    # never gets them, live or in the replay.
+    # 4 s in frames of 0.32 s (tsa) and 0.16 s (band_rms): all of them, as in the replay.
     assert counts['/gerotor/band_rms/accel_x'] == 25
-    assert counts['/gerotor/monitor/accel_x'] == 11
+    assert counts['/gerotor/monitor/accel_x'] == 12
     from gerotor_ros.bag.replay import replay_bag
 
     replayed, _ = replay_bag(bag, keep_frames=True)
-    assert sum(1 for c, _, _ in replayed.frames if c == 'accel_x') == 11
+    assert sum(1 for c, _, _ in replayed.frames if c == 'accel_x') == 12

@@ -178,15 +178,7 @@ class ChannelMonitor:
             t0, t1 = start / self.fs, (start + data.size) / self.fs
             clock = self.angle.clock
             have_speed = clock.t.size >= 2 and clock.t[-1] >= t1
-            # The angle must be final over the whole frame (the clock answers t(theta) only
-            # two knots ahead), so the frame's features never depend on how the stream was
-            # cut into blocks.
-            final = (
-                have_speed
-                and clock.t.size >= 4
-                and clock.valid_until >= float(np.interp(t1, clock.t, clock.theta))
-            )
-            if not final and self.index / self.fs - t1 < 3.0:
+            if not have_speed and self.index / self.fs - t1 < 3.0:
                 break  # wait for the pulses that cover this frame (up to 3 s)
             self._pending_frames.pop(0)
             out.append(
@@ -225,10 +217,16 @@ class ChannelMonitor:
             values['envelope_pump_ratio'] = line_to_floor(ef, espec, f_p)
             # Repeating (impacts) versus random (bubble collapses) high-band content.
             band = band_signal(spectrum, data.size, self.fs, c.envelope_band_hz)
+            # Only angles up to the last knot inside the frame: with the knot after the frame
+            # (there is one, or the frame would wait) the clock's answer there is final, so
+            # the indicators never depend on how the stream was cut into blocks.
+            clock = self.angle.clock
+            last = int(np.searchsorted(clock.t, (start + data.size) / self.fs, 'right')) - 1
+            final_theta = float(clock.theta[last]) if last >= 0 else -math.inf
             values.update(
                 high_band_indicators(
-                    band, self.fs, start / self.fs, self.angle.clock, c.teeth[0] / c.teeth[2],
-                    c.rotor_lobes, c.teeth[2],
+                    band, self.fs, start / self.fs, clock, c.teeth[0] / c.teeth[2],
+                    c.rotor_lobes, c.teeth[2], final_theta,
                 )
             )  # fmt: skip
         return FrameFeatures(start, speed, values)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import sys
+import time
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -121,6 +122,12 @@ class GerotorNode(Node):
         self.publish_statuses(statuses + self.extra_statuses())
 
 
+LINGER_S = 0.3
+"""How long a finished node stays on the graph: its last messages still go out (the middleware
+sends in the background; a process that exits at once can take the last block with it).
+Shorter than a detector's ``stale_after_s``, so the end is not read as a fault."""
+
+
 def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> int:
     """Initialise ROS, build the node, spin until Ctrl-C or SIGTERM; return an exit code.
 
@@ -160,6 +167,7 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: Sequence[str] | Non
     except NodeFinishedError as done:
         if nodes:
             nodes[0].get_logger().info(str(done))
+        time.sleep(LINGER_S)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:

@@ -51,6 +51,7 @@ def high_band_indicators(
     output_ratio: float,
     lobes: int,
     output_teeth: int,
+    final_theta: float = math.inf,
 ) -> dict[str, float]:
     """Return the synchronous indicators of one frame's high band (empty if too short).
 
@@ -70,6 +71,9 @@ def high_band_indicators(
         Chambers per output revolution.
     output_teeth : int
         Teeth of the output gear: mesh periods per output revolution.
+    final_theta : float
+        Largest input angle (rad) whose time the clock already knows for good; revolutions
+        beyond it are left out.
 
     Returns
     -------
@@ -92,7 +96,9 @@ def high_band_indicators(
     t_first = t0_s + EDGE_SAMPLES / fs
     t_last = t0_s + (n - EDGE_SAMPLES - 2) / fs
     theta_first = max(float(np.interp(t_first, clock.t, clock.theta)), clock.valid_from)
-    theta_last = min(float(np.interp(t_last, clock.t, clock.theta)), clock.valid_until)
+    theta_last = min(
+        float(np.interp(t_last, clock.t, clock.theta)), clock.valid_until, final_theta
+    )
     k0 = math.ceil(theta_first / per_rev)
     k1 = math.floor(theta_last / per_rev)
     revs = k1 - k0

@@ -134,8 +134,12 @@ class AngleClock:
 
     @property
     def valid_until(self) -> float:
-        """Return the largest angle that can be queried with its final answer (rad)."""
-        return float(self.theta[-3]) if self.theta.size >= 4 else -math.inf
+        """Return the largest angle that can be queried with its final answer (rad).
+
+        The last segment evaluated, between knots n-3 and n-2, has the interior slopes of
+        both its knots (the slope at n-2 uses knot n-1): final up to knot n-2.
+        """
+        return float(self.theta[-2]) if self.theta.size >= 4 else -math.inf
 
     def time_at(self, theta: FloatArray) -> FloatArray:
         """Return t(theta) for angles in [valid_from, valid_until] (s)."""
