@@ -3,8 +3,8 @@
 The first call of a numba kernel compiles it: 10-40 s with an empty cache. A node that
 compiled on its first block would stop reading its subscription for that long. The
 ``tsa`` node therefore runs :func:`warm_up` before it subscribes, and ``scripts/bootstrap``
-runs it once after installing (``python -m gerotor_ros.core.monitoring.warmup``), so that
-even the first run on a fresh clone loads compiled code from the cache.
+runs it once after installing (``python -m gerotor_ros.warmup``), so that even the first
+run on a fresh clone loads compiled code from the cache.
 """
 
 from __future__ import annotations
