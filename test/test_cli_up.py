@@ -49,11 +49,24 @@ def test_ctrl_c_stops_every_node_cleanly(ros_env, tmp_path):
         if '700 rpm' in line and 'OK' in line:
             break
     proc.send_signal(signal.SIGINT)
-    out, _ = proc.communicate(timeout=60)
+    out = _finish(proc, lines)
     text = ''.join(lines) + out
     assert proc.returncode == 0, text
     assert 'stopped: exit codes' in text and 'nodes failed' not in text
     assert _processes_in_domain(ros_env['ROS_DOMAIN_ID']) == []
+
+
+def _finish(proc: subprocess.Popen, lines: list[str]) -> str:
+    """Wait for ``gerotor up`` to stop after its SIGINT; on a hang, fail with what it said."""
+    try:
+        out, _ = proc.communicate(timeout=60)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        out, _ = proc.communicate()
+        raise AssertionError(
+            'gerotor up did not stop within 60 s of SIGINT:\n' + ''.join(lines) + out
+        ) from None
+    return out
 
 
 def _processes_in_domain(domain: str) -> list[str]:
@@ -87,7 +100,7 @@ def test_ctrl_c_during_start_up_stops_everything_too(ros_env, tmp_path):
         time.sleep(0.05)
     time.sleep(0.3)
     proc.send_signal(signal.SIGINT)
-    out, _ = proc.communicate(timeout=60)
+    out = _finish(proc, [])
     assert proc.returncode == 0, out
     time.sleep(0.5)
     assert _processes_in_domain(ros_env['ROS_DOMAIN_ID']) == []
