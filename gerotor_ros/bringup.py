@@ -161,6 +161,9 @@ def run_up(
         raise KeyboardInterrupt
 
     previous = signal.signal(signal.SIGTERM, on_term)
+    # A shell starts background jobs with SIGINT ignored, and Python keeps an inherited
+    # "ignore": Ctrl-C (or a supervisor's SIGINT) must stop the graph all the same.
+    previous_int = signal.signal(signal.SIGINT, signal.default_int_handler)
     sim_args = ['-p', f'rate_factor:={rate_factor}']
     if duration_s:
         sim_args += ['-p', f'duration_s:={duration_s}']
@@ -257,6 +260,7 @@ def run_up(
         print('\nstopping...', file=stream)
     finally:
         signal.signal(signal.SIGTERM, previous)
+        signal.signal(signal.SIGINT, previous_int)
         codes = stop_graph(procs)
         # An interrupt inside a callback can leave the executor waiting for that callback:
         # bounded shutdown, so Ctrl-C never hangs here.
