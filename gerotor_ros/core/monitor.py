@@ -130,6 +130,9 @@ class ChannelMonitor:
         self.angle = angle
         self.frame_length = max(16, int(round(config.frame_s * fs)))
         self._frame_freqs = np.asarray(np.fft.rfftfreq(self.frame_length, 1 / fs), np.float64)
+        low, high = config.envelope_band_hz
+        # Every frame has frame_length samples: the high band's bins are chosen once.
+        self._hf_bins = (self._frame_freqs >= low) & (self._frame_freqs < high)
         self._buffer = np.empty(0)
         self._buffer_start = 0
         self.shafts = train_shafts(config.teeth)
@@ -216,7 +219,7 @@ class ChannelMonitor:
             values['envelope_pump_line'] = line_amplitude(ef, espec, f_p)
             values['envelope_pump_ratio'] = line_to_floor(ef, espec, f_p)
             # Repeating (impacts) versus random (bubble collapses) high-band content.
-            band = band_signal(spectrum, data.size, self.fs, c.envelope_band_hz)
+            band = band_signal(spectrum, data.size, self._hf_bins)
             # Only angles up to the last knot inside the frame: with the knot after the frame
             # (there is one, or the frame would wait) the clock's answer there is final, so
             # the indicators never depend on how the stream was cut into blocks.

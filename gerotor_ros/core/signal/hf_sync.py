@@ -35,12 +35,10 @@ EDGE_SAMPLES = 64
 
 
 def band_signal(
-    spectrum: NDArray[np.complex128], n: int, fs: float, band_hz: tuple[float, float]
+    spectrum: NDArray[np.complex128], n: int, in_band: NDArray[np.bool_]
 ) -> FloatArray:
-    """Return the band ``band_hz`` of a frame from its ``rfft`` (ideal band-pass), length n."""
-    freqs = np.fft.rfftfreq(n, 1.0 / fs)
-    kept = np.where((freqs >= band_hz[0]) & (freqs < band_hz[1]), spectrum, 0.0)
-    return np.asarray(np.fft.irfft(kept, n), dtype=np.float64)
+    """Return a frame's band from its ``rfft`` (ideal band-pass: bins where ``in_band``)."""
+    return np.asarray(np.fft.irfft(np.where(in_band, spectrum, 0.0), n), dtype=np.float64)
 
 
 def high_band_indicators(
