@@ -63,8 +63,7 @@ class DetectorNode(GerotorNode):
 
     def _on_block(self, block: Block) -> None:
         self.last_frames = self.get_clock().now()
-        if self._state != 'live':
-            self._state = 'live'
+        self._state = 'live'
         fault_before = self.alarms.channel_fault
         changes = self.alarms.add_block(block.data)
         if changes:
