@@ -1,6 +1,7 @@
 """Detection on data sim_rig did not make: confusion matrix and alert delays.
 
-Run: ``.venv/bin/python bench/bench_detection.py [--quick]``. Writes the labelled cases of
+Run: ``.venv/bin/python bench/bench_detection.py [--quick] [--seed-offset N] [--fs HZ]
+[--no-sim-rig]``. Writes the labelled cases of
 ``test/corpus.py`` (a second, deliberately simple generator: constant speeds 700-3000 rpm
 and ramps, sensor gains 0.01-100, several seeds, two gear trains, 25.6 and 51.2 kHz) and
 the four sim_rig scenarios as contract bags, replays each with the default parameters and
@@ -13,6 +14,7 @@ from __future__ import annotations
 import gerotor_ros  # noqa: F401  (first: one BLAS thread per process, set before numpy loads)
 
 import argparse
+import dataclasses
 import shutil
 import sys
 import tempfile
@@ -72,11 +74,19 @@ def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument('--quick', action='store_true', help='a third of the corpus')
     parser.add_argument('--no-sim-rig', action='store_true', help='skip the sim_rig scenarios')
+    parser.add_argument(
+        '--seed-offset', type=int, default=0, help='re-seed every case (new noise and bursts)'
+    )
+    parser.add_argument('--fs', type=float, help='write every case at this sample rate (Hz)')
     args = parser.parse_args()
     tmp = Path(tempfile.mkdtemp())
     start = time.monotonic()
     rows = []  # (label, right, delays, reason, name)
     for case in corpus(args.quick):
+        changes: dict = {'seed': case.seed + args.seed_offset}
+        if args.fs:
+            changes['fs'] = args.fs
+        case = dataclasses.replace(case, **changes)
         bag = write_case(case, tmp / case.name)
         result, _ = replay_bag(bag)
         right, delays, reason = judge(case, result.alerts)

@@ -15,12 +15,8 @@ from corpus import Case, corpus, judge, write_case
 
 from gerotor_ros.bag.replay import replay_bag
 
-# The cases the defaults get right (the corpus's known misses are in bench/README.md:
-# cavitation much weaker than simultaneous impacts at high speed).
-CASES = [c for c in corpus() if not (c.label == 'both' and c.rpm >= 2200.0)]
 
-
-@pytest.mark.parametrize('case', CASES[::2], ids=lambda c: c.name)
+@pytest.mark.parametrize('case', corpus(), ids=lambda c: c.name)
 def test_each_condition_raises_its_own_alert_and_no_other(tmp_path, case):
     result, _ = replay_bag(write_case(case, tmp_path / 'bag'))
     right, delays, reason = judge(case, result.alerts)
@@ -34,7 +30,7 @@ def test_a_sensor_gain_from_0_01_to_100_changes_no_alert_decision(tmp_path):
         case = Case('cavitation', 2000.0, gain=gain, seed=5)
         result, _ = replay_bag(write_case(case, tmp_path / f'g{gain}'))
         decisions.append(sorted({(a['name'], a['level']) for a in result.alerts}))
-    assert decisions[0] == [('gerotor/cavitation', 'ERROR')]
+    assert decisions[0] == [('gerotor/cavitation', 'ERROR'), ('gerotor/cavitation', 'WARN')]
     assert all(d == decisions[0] for d in decisions)
 
 

@@ -113,7 +113,7 @@ def test_a_live_run_and_the_replay_of_its_bag_give_the_same_features_and_alerts(
         raised_replay,
     )
     for (_, _, a), (_, _, b) in zip(raised_live, raised_replay):
-        assert abs(a - b) <= FRAME_S
+        assert abs(a - b) <= FRAME_S + 1e-3  # times rounded differently on each side
     # A normal end of the run is not an alarm: no STALE alert was published.
     assert not [a for a in live_alerts if a[1] == 'STALE'], live_alerts
     if scenario == 'cavitation_onset':

@@ -35,6 +35,25 @@ def test_alert_and_danger_are_entered_after_the_enter_delay():
     assert changes == [(1.5, Level.WARN), (4.0, Level.ERROR)]
 
 
+def test_a_value_swinging_between_alert_and_danger_is_above_the_alert_level_all_along():
+    rule = _rule()
+    # Alternating 12 (alert) and 25 (danger) every 0.25 s from t = 0.5 s: above the alert
+    # level continuously, never above the danger level for 1 s.
+    changes = _feed(rule, [5, 5] + [12, 25] * 6)
+    assert changes == [(1.5, Level.WARN)]
+
+
+def test_a_frame_without_the_indicator_breaks_a_rise_and_keeps_the_level():
+    rule = _rule()
+    nan = float('nan')
+    # Above for 0.75 s, one missing value, above again for 0.75 s: no 1 s of evidence.
+    assert _feed(rule, [15, 15, 15, 15, nan, 15, 15, 15, 15]) == []
+    rule = _rule()
+    changes = _feed(rule, [15] * 6 + [nan] * 12)  # WARN, then 3 s without values
+    assert changes == [(1.0, Level.WARN)]
+    assert rule.level == Level.WARN
+
+
 def test_a_short_excursion_shorter_than_the_delay_raises_nothing():
     rule = _rule()
     assert _feed(rule, [5, 15, 15, 15, 5, 5, 15, 15, 5]) == []  # 0.75 s above: below the 1 s delay

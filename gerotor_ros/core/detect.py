@@ -117,8 +117,9 @@ class AlarmRule:
     value: float = math.nan
     judged: float = math.nan
     gated: bool = True
-    _candidate: Level = Level.OK
     _since: float = math.nan
+    _above_since: dict[Level, float] = field(default_factory=dict)
+    _below_since: float = math.nan
     _baseline: dict[int, list[float]] = field(default_factory=dict)
     _learn_until: float | None = None
     _last_t: float = -math.inf
@@ -206,19 +207,37 @@ class AlarmRule:
         self.gated = not (
             math.isfinite(speed_rpm) and c.min_speed_rpm <= speed_rpm <= c.max_speed_rpm
         )
-        self.judged = self._judge(t, value, speed_rpm) if not self.gated else math.nan
+        judgeable = not self.gated and math.isfinite(value)
+        self.judged = self._judge(t, value, speed_rpm) if judgeable else math.nan
+        if not self.gated and not math.isfinite(self.judged):
+            # No evidence either way (a frame too short for the indicator, a speed with no
+            # baseline): a rise must start again, the level in force stays.
+            self._above_since = {k: v for k, v in self._above_since.items() if k <= self.level}
+            return None
         target = Level.OK if self.gated else self._raw_level(self.judged)
         if c.latch and target < self.level:
             target = self.level
-        if target == self.level:
-            self._candidate = target
-            self._since = t
+        # Each level has its own clock, as in industrial monitors: a value that swings
+        # between the alert and the danger level is above the alert level all along.
+        for level in (Level.WARN, Level.ERROR):
+            if target >= level:
+                self._above_since.setdefault(level, t)
+            else:
+                self._above_since.pop(level, None)
+        rising = [
+            level
+            for level, since in self._above_since.items()
+            if level > self.level and t - since >= c.enter_delay_s
+        ]
+        if rising:
+            self._below_since = math.nan
+            return self._set(max(rising), t, self._describe())
+        if target >= self.level:
+            self._below_since = math.nan
             return None
-        if target != self._candidate:
-            self._candidate = target
-            self._since = t
-        delay = c.enter_delay_s if target > self.level else c.leave_delay_s
-        if t - self._since >= delay:
+        if not math.isfinite(self._below_since):
+            self._below_since = t
+        if t - self._below_since >= c.leave_delay_s:
             return self._set(target, t, self._describe())
         return None
 
@@ -233,8 +252,8 @@ class AlarmRule:
     def _set(self, level: Level, t: float, message: str) -> Transition:
         previous = self.level
         self.level = level
-        self._candidate = level
         self._since = t
+        self._below_since = math.nan
         return Transition(self.config.name, level, previous, t, self.value, message)
 
     def status_values(self) -> dict[str, float | str]:

@@ -9,6 +9,7 @@ features as one batch call.
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -18,7 +19,13 @@ from gerotor_ros.core.errors import SignalError
 from gerotor_ros.core.monitor_config import MonitorConfig
 from gerotor_ros.core.signal import indicators as ind
 from gerotor_ros.core.signal.bands import hann_power_from_rfft
-from gerotor_ros.core.signal.hf_sync import band_signal, high_band_indicators
+from gerotor_ros.core.signal.hf_sync import (
+    CAVITATION_WINDOW_S,
+    ChamberStats,
+    band_oversampling,
+    band_signal,
+    high_band_indicators,
+)
 from gerotor_ros.core.signal.order import (
     AngleClock,
     FilteredSamples,
@@ -133,6 +140,11 @@ class ChannelMonitor:
         low, high = config.envelope_band_hz
         # Every frame has frame_length samples: the high band's bins are chosen once.
         self._hf_bins = (self._frame_freqs >= low) & (self._frame_freqs < high)
+        self._band_oversampling = band_oversampling(fs)
+        # The cavitation index pools the chamber statistics of about a second of frames.
+        self._chamber_window: deque[ChamberStats] = deque(
+            maxlen=max(1, round(CAVITATION_WINDOW_S / config.frame_s))
+        )
         self._buffer = np.empty(0)
         self._buffer_start = 0
         self.shafts = train_shafts(config.teeth)
@@ -219,7 +231,7 @@ class ChannelMonitor:
             values['envelope_pump_line'] = line_amplitude(ef, espec, f_p)
             values['envelope_pump_ratio'] = line_to_floor(ef, espec, f_p)
             # Repeating (impacts) versus random (bubble collapses) high-band content.
-            band = band_signal(spectrum, data.size, self._hf_bins)
+            band = band_signal(spectrum, data.size, self._hf_bins, self._band_oversampling)
             # Only angles up to the last knot inside the frame: with the knot after the frame
             # (there is one, or the frame would wait) the clock's answer there is final, so
             # the indicators never depend on how the stream was cut into blocks.
@@ -228,8 +240,9 @@ class ChannelMonitor:
             final_theta = float(clock.theta[last]) if last >= 0 else -math.inf
             values.update(
                 high_band_indicators(
-                    band, self.fs, start / self.fs, clock, c.teeth[0] / c.teeth[2],
-                    c.rotor_lobes, c.teeth[2], final_theta,
+                    band, self.fs * self._band_oversampling, start / self.fs, clock,
+                    c.teeth[0] / c.teeth[2],
+                    c.rotor_lobes, c.teeth[2], final_theta, self._chamber_window,
                 )
             )  # fmt: skip
         return FrameFeatures(start, speed, values)

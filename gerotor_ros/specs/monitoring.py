@@ -55,12 +55,22 @@ _DEFAULTS: dict[str, dict[str, Any]] = {
     # Bubble collapses are random and never repeat, but follow the pump chambers: the
     # chamber-cycle modulation of the high band's non-repeating energy (README, "detector").
     'cavitation': dict(
-        indicator='hf_cavitation_index', unit='', alert=0.12, danger=0.3, min_speed=0.0
+        indicator='hf_cavitation_index',
+        unit='',
+        alert=0.06,
+        danger=0.2,
+        min_speed=0.0,
+        enter_delay=0.6,
     ),
     # Contact loss and re-entry repeat at the same shaft angle every torque cycle: the
     # chamber-cycle modulation of the high band's repeating energy.
     'backlash_impact': dict(
-        indicator='hf_impact_index', unit='', alert=0.08, danger=0.2, min_speed=0.0
+        indicator='hf_impact_index',
+        unit='',
+        alert=0.08,
+        danger=0.2,
+        min_speed=0.0,
+        enter_delay=0.6,
     ),
 }
 
@@ -72,7 +82,7 @@ def _rule_specs(rule: str) -> list[ParamSpec]:
         ParamSpec(f'{rule}.alert', d['alert'], d['unit'], 'Alert (WARN) threshold', 0.0, 1e9),
         ParamSpec(f'{rule}.danger', d['danger'], d['unit'], 'Danger (ERROR) threshold', 0.0, 1e9),
         ParamSpec(f'{rule}.hysteresis', 0.2, '', 'Fraction below a threshold needed to leave its level', 0.0, 0.95),
-        ParamSpec(f'{rule}.enter_delay_s', 0.6, 's', 'Time a higher level must persist before it is entered', 0.0, 3600.0),
+        ParamSpec(f'{rule}.enter_delay_s', d['enter_delay'], 's', 'Time a higher level must persist before it is entered', 0.0, 3600.0),
         ParamSpec(f'{rule}.leave_delay_s', 2.0, 's', 'Time a lower level must persist before it is entered', 0.0, 3600.0),
         ParamSpec(f'{rule}.min_speed_rpm', d['min_speed'], 'rpm', 'Rule active from this input speed', 0.0, 1e5),
         ParamSpec(f'{rule}.max_speed_rpm', 100000.0, 'rpm', 'Rule active up to this input speed', 0.0, 1e5),

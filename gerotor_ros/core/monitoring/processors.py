@@ -458,9 +458,8 @@ class AlarmProcessor:
         t = stamp_ns * 1e-9
         changes = []
         for rule in self.rules.values():
-            value = values.get(rule.config.indicator)
-            if value is None:
-                continue
+            # A frame without the indicator (too few revolutions for it) is no evidence.
+            value = values.get(rule.config.indicator, math.nan)
             change = rule.update(t, float(value), self.speed_rpm)
             if change is not None:
                 changes.append(change)
