@@ -9,6 +9,7 @@
     baseline_file: ''
     flat_ratio: 0.001
     stuck_fraction: 0.02
+    spike_blocks: 4
     max_accel_m_s2: 500000.0
     max_sound_pa: 20000.0
     cavitation: {indicator: hf_cavitation_index, alert: 0.06, danger: 0.2, hysteresis: 0.2,

@@ -12,7 +12,9 @@ sum of
 - backlash impacts: repeatable ringing of two housing modes, once per torque-fluctuation
   cycle (every chamber passage) at a fixed phase, plus mesh sidebands at the chamber
   frequency;
-- sensor faults: a flat line (cable off) or clipping at a fraction of the peak.
+- sensor faults: a flat line (cable off), clipping at a fraction of the peak, or spikes
+  (single samples of 5-20 times the RMS, about 30 per second: interference, a loose
+  connector).
 
 Everything is scaled by a sensor gain. A tach (once per input revolution) is recorded, and
 ``daq/info`` carries ``gear_teeth`` and ``rotor_lobes``. Bags are written with rosbags only.
@@ -29,7 +31,7 @@ from scipy import signal as sps
 
 T0_NS = 1_750_000_000 * 10**9
 
-CLASSES = ('healthy', 'cavitation', 'backlash', 'both', 'flat', 'clipped')
+CLASSES = ('healthy', 'cavitation', 'backlash', 'both', 'flat', 'clipped', 'spikes')
 
 EXPECTED = {
     'healthy': set(),
@@ -38,6 +40,7 @@ EXPECTED = {
     'both': {'gerotor/cavitation', 'gerotor/backlash_impact'},
     'flat': {'gerotor/sensor/accel_x'},
     'clipped': {'gerotor/sensor/accel_x'},
+    'spikes': {'gerotor/sensor/accel_x'},
 }
 """Alerts that must rise in each class (and no other)."""
 
@@ -157,6 +160,10 @@ def generate(case: Case) -> tuple[list[str], np.ndarray]:
     elif label == 'clipped':
         limit = 0.3 * np.max(np.abs(x))
         x[after] = np.clip(x[after], -limit, limit)
+    elif label == 'spikes':
+        at = np.flatnonzero(after & (rng.random(n) < 30.0 / fs))
+        rms = np.sqrt(np.mean(x**2))
+        x[at] += rng.choice([-1.0, 1.0], at.size) * rng.uniform(5.0, 20.0, at.size) * rms
     tach = np.where(np.mod(theta / (2 * np.pi), 1.0) < 0.04, 5.0, 0.0)
     return ['accel_x', 'tach'], np.column_stack([x, tach]).astype('<f4')
 

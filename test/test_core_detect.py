@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from gerotor_ros.core.detect import AlarmRule, Level, RuleConfig, SensorCheck
+from gerotor_ros.core.detect import AlarmRule, Level, RuleConfig, SensorCheck, block_sensor_stats
 from gerotor_ros.core.errors import ParameterError
 
 
@@ -135,3 +135,53 @@ def test_sensor_check_flags_flat_lines_and_clipping_after_consecutive_blocks():
     clipped[:20] = 100.0
     assert [check.update(clipped) for _ in range(3)][-1] == Level.ERROR
     assert 'clipping' in check.reason
+
+
+def _ringing_impacts(rng, fs, n, f_ring):
+    """Band noise plus impacts ringing a housing mode (what a healthy or rattling pump makes)."""
+    from scipy import signal as sps
+
+    sos = sps.butter(4, [0.05 * fs, 0.4 * fs], btype='bandpass', fs=fs, output='sos')
+    x = sps.sosfilt(sos, rng.standard_normal(n))
+    t = np.arange(int(0.01 * fs)) / fs
+    ring = 20.0 * np.exp(-0.02 * 2 * np.pi * f_ring * t) * np.sin(2 * np.pi * f_ring * t)
+    for start in range(100, n - ring.size, 700):
+        x[start : start + ring.size] += ring
+    return x
+
+
+@pytest.mark.parametrize(
+    ('fs', 'f_ring'), [(25600.0, 6300.0), (51200.0, 4100.0), (51200.0, 12000.0)]
+)
+def test_ringing_and_band_noise_are_no_spikes_and_single_samples_are(fs, f_ring):
+    rng = np.random.default_rng(1)
+    x = _ringing_impacts(rng, fs, 8 * 1024, f_ring)
+    stats = block_sensor_stats(x.reshape(8, 1024, 1), 1e9)
+    assert np.all(stats[4] == 0)
+    spiky = x.copy()
+    at = [700, 2100, 5600]  # between impacts (a spike on a ringing is not isolated)
+    spiky[at] += 8 * np.sqrt(np.mean(x**2)) * np.array([1, -1, 1])
+    counts = block_sensor_stats(spiky.reshape(8, 1024, 1), 1e9)[4][:, 0]
+    expected = np.zeros(8)
+    for i in at:
+        expected[i // 1024] += 1
+    assert np.array_equal(counts, expected)
+
+
+def test_repeated_spikes_are_a_sensor_fault_and_a_single_one_is_not():
+    rng = np.random.default_rng(2)
+    check = SensorCheck('accel_x', blocks_to_fault=3, spike_blocks=4)
+    good = [rng.standard_normal(1024) for _ in range(30)]
+    one = good[0].copy()
+    one[500] += 40.0
+    levels = [check.update(b) for b in [one, *good[1:20]]]
+    assert levels == [Level.OK] * 20  # one interference pulse
+    levels = []
+    for k in range(20):
+        block = good[k].copy()
+        block[100 + 17 * k] += 40.0  # a spike in every block
+        levels.append(check.update(block))
+    # Four spiky blocks among the last 20, then fault_blocks of them in a row.
+    assert levels.index(Level.ERROR) == 4 + 3 - 2
+    assert 'spikes' in check.reason
+    assert [check.update(b) for b in good[:20]][-1] == Level.OK

@@ -9,6 +9,7 @@ missing channels. Time is always an argument (data time from stamps), never the 
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass, field
 from enum import IntEnum
 
@@ -276,6 +277,19 @@ class AlarmRule:
         return 'learning baseline' if self.learning else self._describe()
 
 
+SPIKE_WINDOW_BLOCKS = 20
+"""Blocks over which spiky blocks are counted (a single interference pulse is no fault)."""
+
+SPIKE_SIGMAS = 6.0
+"""Robust standard deviations from the block's median beyond which a sample can be a spike."""
+
+SPIKE_RATIO = 4.0
+"""A spike is this many times further from the median than each of its neighbours."""
+
+SPIKE_NEIGHBOURS = 3
+"""Neighbours on each side that a spike is compared with."""
+
+
 @dataclass
 class SensorCheck:
     """Sensor fault detection of one channel from per-block statistics (any sensor gain).
@@ -284,8 +298,10 @@ class SensorCheck:
     ``flat_ratio`` times the channel's typical peak-to-peak: a cable off leaves only the
     converter's noise), clipped (more than ``clip_fraction`` of its samples at or beyond
     ``clip_level``, or more than ``stuck_fraction`` of its samples exactly at the block's
-    extreme values: flat tops at whatever level the clipping happened), or physically
-    impossible (a peak above ``max_level``: a wrong unit or sensitivity).
+    extreme values: flat tops at whatever level the clipping happened), physically
+    impossible (a peak above ``max_level``: a wrong unit or sensitivity), or spiky: at least
+    ``spike_blocks`` of the last SPIKE_WINDOW_BLOCKS blocks held a spike (see
+    :func:`block_sensor_stats`: a sample that no band-limited vibration can make).
 
     Parameters
     ----------
@@ -305,6 +321,9 @@ class SensorCheck:
         Fraction of samples at the block's maximum or minimum that means flat tops.
     max_level : float
         Largest physically possible absolute value (channel units).
+    spike_blocks : int
+        Blocks with spikes among the last SPIKE_WINDOW_BLOCKS that make the sensor spiky
+        (0 = no spike check).
     """
 
     name: str
@@ -315,9 +334,11 @@ class SensorCheck:
     flat_ratio: float = 1e-3
     stuck_fraction: float = 0.02
     max_level: float = math.inf
+    spike_blocks: int = 4
     bad_blocks: int = 0
     reason: str = ''
     typical_ptp: float = math.nan
+    _spiky: deque[bool] = field(default_factory=lambda: deque(maxlen=SPIKE_WINDOW_BLOCKS))
 
     def update(self, block: NDArray[np.floating]) -> Level:
         """Return ERROR once ``blocks_to_fault`` bad blocks in a row were seen, else OK."""
@@ -326,10 +347,17 @@ class SensorCheck:
         return self.update_stats(*(float(s[0, 0]) for s in stats))
 
     def update_stats(
-        self, peak_to_peak: float, clipped: float, stuck: float = 0.0, peak: float = 0.0
+        self,
+        peak_to_peak: float,
+        clipped: float,
+        stuck: float = 0.0,
+        peak: float = 0.0,
+        spikes: float = 0.0,
     ) -> Level:
         """As :meth:`update`, from a block's statistics (see :func:`block_sensor_stats`)."""
         typical = self.typical_ptp
+        self._spiky.append(spikes > 0)
+        spiky_blocks = sum(self._spiky)
         if peak_to_peak < self.flat_threshold or peak_to_peak < self.flat_ratio * typical:
             self.bad_blocks += 1
             self.reason = f'flat line (peak-to-peak {peak_to_peak:.3g}, typical {typical:.3g})'
@@ -345,6 +373,12 @@ class SensorCheck:
         elif stuck > self.stuck_fraction:
             self.bad_blocks += 1
             self.reason = f'clipping (flat tops: {100 * stuck:.2g} % of samples at the extremes)'
+        elif self.spike_blocks > 0 and spiky_blocks >= self.spike_blocks:
+            self.bad_blocks += 1
+            self.reason = (
+                f'spikes (single samples beyond the band-limited signal in {spiky_blocks} of '
+                f'the last {len(self._spiky)} blocks: interference or a loose connector)'
+            )
         else:
             self.bad_blocks = 0
             self.reason = ''
@@ -364,21 +398,32 @@ class SensorCheck:
 
 def block_sensor_stats(
     blocks: NDArray[np.floating], clip_level: float
-) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+) -> tuple[
+    NDArray[np.float64],
+    NDArray[np.float64],
+    NDArray[np.float64],
+    NDArray[np.float64],
+    NDArray[np.float64],
+]:
     """Return per block and column of ``blocks`` (B, n, channels) the sensor statistics.
 
     Returns
     -------
-    ptp, clipped, stuck, peak : ndarray, shape (B, channels)
+    ptp, clipped, stuck, peak, spikes : ndarray, shape (B, channels)
         Peak-to-peak; fraction of samples with ``|x| >= clip_level``; fraction of samples
         exactly at the block's maximum or minimum (flat tops; 2/n for a normal signal);
-        largest absolute value. An empty block reads as flat.
+        largest absolute value; samples that are spikes. A spike is what no vibration seen
+        through a sensor makes: one sample, away from the block's median by more than
+        SPIKE_SIGMAS robust standard deviations, and by more than SPIKE_RATIO times each
+        of its SPIKE_NEIGHBOURS neighbours on either side (a housing ringing, even at a
+        quarter of the sample rate, has neighbours as large as its peak). An empty block
+        reads as flat.
     """
     x = np.asarray(blocks)
     b, n, c = x.shape
     if n == 0:
         zero = np.zeros((b, c))
-        return zero, zero, zero, zero
+        return zero, zero, zero, zero, zero
     high = x.max(axis=1)
     low = x.min(axis=1)
     ptp = np.asarray(high - low, dtype=np.float64)
@@ -387,9 +432,22 @@ def block_sensor_stats(
         x == low[:, None, :], axis=1
     )
     peak = np.maximum(np.abs(high), np.abs(low)).astype(np.float64)
+    spikes = np.zeros((b, c))
+    if n >= 2 * SPIKE_NEIGHBOURS + 1:
+        xf = x.astype(np.float64)
+        deviation = np.abs(xf - np.median(xf, axis=1, keepdims=True))
+        scale = 1.4826 * np.median(deviation, axis=1, keepdims=True)
+        w = SPIKE_NEIGHBOURS
+        inner = deviation[:, w : n - w]
+        neighbours = np.max(
+            [deviation[:, w + k : n - w + k] for k in range(-w, w + 1) if k != 0], axis=0
+        )
+        isolated = (inner > SPIKE_RATIO * neighbours) & (inner > SPIKE_SIGMAS * scale)
+        spikes = np.count_nonzero(isolated, axis=1).astype(np.float64)
     return (
         ptp,
         np.asarray(clipped, dtype=np.float64),
         np.asarray(at_extreme / n, dtype=np.float64),
         peak,
+        spikes,
     )

@@ -103,6 +103,7 @@ DETECTOR_SPECS = ParamSet(
         ParamSpec('baseline_file', '', '', 'Healthy levels per speed bin from gerotor baseline; empty = absolute thresholds'),
         ParamSpec('flat_ratio', 1e-3, '', "Peak-to-peak below this times the channel's typical one is a flat line", 0.0, 1.0),
         ParamSpec('stuck_fraction', 0.02, '', 'Fraction of samples exactly at the block extremes that means clipping (flat tops)', 0.0, 1.0),
+        ParamSpec('spike_blocks', 4, '', 'Blocks with spikes (single samples no band-limited vibration makes) among the last 20 that mean a spiky sensor; 0 = off', 0, 20),
         ParamSpec('max_accel_m_s2', 5e5, 'm/s^2', 'Largest possible housing acceleration; above it the unit or sensitivity is wrong', 1.0, 1e12),
         ParamSpec('max_sound_pa', 2e4, 'Pa', 'Largest possible sound pressure (180 dB); above it the unit or sensitivity is wrong', 1e-3, 1e12),
         *[spec for rule in RULES for spec in _rule_specs(rule)],

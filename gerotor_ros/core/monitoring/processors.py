@@ -430,6 +430,7 @@ class AlarmProcessor:
                 flat_ratio=p['flat_ratio'],
                 stuck_fraction=p['stuck_fraction'],
                 max_level=max_level(p, c.unit),
+                spike_blocks=p['spike_blocks'],
             )
             for c in info.channels
             if c.name != 'tach'
@@ -483,13 +484,17 @@ class AlarmProcessor:
         if blocks * block_size != columns.shape[0]:
             raise ValueError(f'{columns.shape[0]} samples are not whole blocks of {block_size}')
         shaped = columns.reshape(blocks, block_size, len(self._columns))
-        ptp, clipped, stuck, peak = block_sensor_stats(shaped, self.params['clip_level'])
+        ptp, clipped, stuck, peak, spikes = block_sensor_stats(shaped, self.params['clip_level'])
         changes = []
         checks = list(self.sensors.items())
         for b in range(blocks):
             for k, (name, check) in enumerate(checks):
                 level = check.update_stats(
-                    float(ptp[b, k]), float(clipped[b, k]), float(stuck[b, k]), float(peak[b, k])
+                    float(ptp[b, k]),
+                    float(clipped[b, k]),
+                    float(stuck[b, k]),
+                    float(peak[b, k]),
+                    float(spikes[b, k]),
                 )
                 change = self._changed(name, level)
                 if change is not None:
