@@ -50,7 +50,8 @@ class Case:
     """One labelled recording.
 
     ``rpm`` is the input speed at the start, ``end_rpm`` at the end (a linear ramp when they
-    differ); the fault starts at ``onset_s``.
+    differ, or with ``step_s`` a step: the speed changes within 0.3 s from ``step_s`` on);
+    the fault starts at ``onset_s``.
     """
 
     label: str
@@ -65,10 +66,12 @@ class Case:
     teeth: tuple[int, int, int] = (36, 31, 24)
     lobes: int = 4
     extra: dict[str, float] = field(default_factory=dict)
+    step_s: float | None = None
 
     @property
     def name(self) -> str:
-        speed = f'{self.rpm:.0f}' + (f'-{self.end_rpm:.0f}' if self.end_rpm else '')
+        change = '-step-' if self.step_s is not None else '-'
+        speed = f'{self.rpm:.0f}' + (f'{change}{self.end_rpm:.0f}' if self.end_rpm else '')
         return f'{self.label}_{speed}rpm_g{self.gain:g}_s{self.seed}'
 
     @property
@@ -98,7 +101,10 @@ def generate(case: Case) -> tuple[list[str], np.ndarray]:
     n = int(case.seconds * fs) // case.block * case.block
     t = np.arange(n) / fs
     end = case.end_rpm if case.end_rpm else case.rpm
-    rpm = case.rpm + (end - case.rpm) * t / case.seconds
+    if case.step_s is not None:
+        rpm = case.rpm + (end - case.rpm) * np.clip((t - case.step_s) / 0.3, 0.0, 1.0)
+    else:
+        rpm = case.rpm + (end - case.rpm) * t / case.seconds
     theta = 2 * np.pi * np.cumsum(rpm / 60) / fs  # input-shaft angle (rad)
     z1, _z2, z3 = case.teeth
     out_theta = theta * z1 / z3
@@ -212,6 +218,8 @@ def corpus(quick: bool = False) -> list[Case]:
         Case('healthy', 700.0, 3000.0, seconds=10.0, seed=101),
         Case('healthy', 3000.0, 700.0, seconds=10.0, seed=102, gain=0.1),
         Case('healthy', 1200.0, 2400.0, seconds=6.0, seed=103, gain=30.0),
+        Case('healthy', 1500.0, 2500.0, step_s=4.0, seed=109),
+        Case('healthy', 2800.0, 1200.0, step_s=4.0, seed=110, gain=3.0),
         Case('cavitation', 1800.0, 2800.0, seconds=8.0, seed=104),
         Case('backlash', 900.0, 1300.0, seconds=8.0, seed=105, gain=5.0),
         # Other gear trains and sample rates.

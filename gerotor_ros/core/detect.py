@@ -281,7 +281,7 @@ SPIKE_WINDOW_BLOCKS = 20
 """Blocks over which spiky blocks are counted (a single interference pulse is no fault)."""
 
 SPIKE_SIGMAS = 6.0
-"""Robust standard deviations from the block's median beyond which a sample can be a spike."""
+"""Standard deviations from the block's mean beyond which a sample can be a spike."""
 
 SPIKE_RATIO = 4.0
 """A spike is this many times further from the median than each of its neighbours."""
@@ -413,11 +413,11 @@ def block_sensor_stats(
         Peak-to-peak; fraction of samples with ``|x| >= clip_level``; fraction of samples
         exactly at the block's maximum or minimum (flat tops; 2/n for a normal signal);
         largest absolute value; samples that are spikes. A spike is what no vibration seen
-        through a sensor makes: one sample, away from the block's median by more than
-        SPIKE_SIGMAS robust standard deviations, and by more than SPIKE_RATIO times each
-        of its SPIKE_NEIGHBOURS neighbours on either side (a housing ringing, even at a
-        quarter of the sample rate, has neighbours as large as its peak). An empty block
-        reads as flat.
+        through a sensor makes: one sample, away from the block's mean by more than
+        SPIKE_SIGMAS standard deviations (from the mean absolute deviation), and by more
+        than SPIKE_RATIO times each of its SPIKE_NEIGHBOURS neighbours on either side (a
+        housing ringing, even at a quarter of the sample rate, has neighbours as large as
+        its peak). An empty block reads as flat.
     """
     x = np.asarray(blocks)
     b, n, c = x.shape
@@ -434,16 +434,21 @@ def block_sensor_stats(
     peak = np.maximum(np.abs(high), np.abs(low)).astype(np.float64)
     spikes = np.zeros((b, c))
     if n >= 2 * SPIKE_NEIGHBOURS + 1:
+        # Candidates first (far from the block's level: almost never), then their
+        # neighbours. The spread is the mean absolute deviation (x 1.2533 for a Gaussian):
+        # a few spikes among a block's samples hardly move it.
         xf = x.astype(np.float64)
-        deviation = np.abs(xf - np.median(xf, axis=1, keepdims=True))
-        scale = 1.4826 * np.median(deviation, axis=1, keepdims=True)
+        deviation = np.abs(xf - xf.mean(axis=1, keepdims=True))
+        scale = 1.2533 * deviation.mean(axis=1)
         w = SPIKE_NEIGHBOURS
-        inner = deviation[:, w : n - w]
-        neighbours = np.max(
-            [deviation[:, w + k : n - w + k] for k in range(-w, w + 1) if k != 0], axis=0
-        )
-        isolated = (inner > SPIKE_RATIO * neighbours) & (inner > SPIKE_SIGMAS * scale)
-        spikes = np.count_nonzero(isolated, axis=1).astype(np.float64)
+        blk, idx, col = np.nonzero(deviation > SPIKE_SIGMAS * scale[:, None, :])
+        inside = (idx >= w) & (idx < n - w)
+        blk, idx, col = blk[inside], idx[inside], col[inside]
+        if idx.size:
+            offsets = np.array([k for k in range(-w, w + 1) if k != 0])
+            neighbours = deviation[blk[:, None], idx[:, None] + offsets, col[:, None]].max(axis=1)
+            isolated = deviation[blk, idx, col] > SPIKE_RATIO * neighbours
+            np.add.at(spikes, (blk[isolated], col[isolated]), 1.0)
     return (
         ptp,
         np.asarray(clipped, dtype=np.float64),

@@ -20,6 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from gerotor_ros.core.signal.kernels import aligned_difference_bins
 from gerotor_ros.core.signal.order import AngleClock
 
 FloatArray = NDArray[np.float64]
@@ -200,19 +201,7 @@ def high_band_indicators(
     # impact would stop repeating. Each passage is compared with the one a revolution
     # earlier at the best of a few small angle shifts: an impact that comes some
     # microseconds early or late still repeats; a random burst matches at no shift.
-    flat = np.concatenate([np.zeros(ALIGN_SAMPLES), samples.ravel(), np.zeros(ALIGN_SAMPLES)])
-    later = flat[ALIGN_SAMPLES + m : ALIGN_SAMPLES + revs * m]
-    passages = (revs - 1) * lobes
-    candidates = np.stack(
-        [
-            (0.5 * (later - flat[ALIGN_SAMPLES + lag : ALIGN_SAMPLES + lag + later.size]) ** 2)
-            .reshape(passages, PHASE_BINS, per_bin)
-            .mean(axis=2)
-            for lag in range(-ALIGN_SAMPLES, ALIGN_SAMPLES + 1)
-        ]
-    )
-    best = np.argmin(candidates.sum(axis=2), axis=0)
-    per_bin_energy = candidates[best, np.arange(passages)].reshape(revs - 1, lobes, PHASE_BINS)
+    per_bin_energy = aligned_difference_bins(samples, lobes, PHASE_BINS, ALIGN_SAMPLES)
     first = per_bin_energy[:, 0::2].reshape(-1, PHASE_BINS)
     second = per_bin_energy[:, 1::2].reshape(-1, PHASE_BINS)
     locked = fold(np.maximum(coherent_power, 0.0).reshape(lobes, SAMPLES_PER_CHAMBER))

@@ -241,3 +241,44 @@ def central_moments(x: FloatArray) -> tuple[float, float, float]:
         s4 += d2 * d2
         peak = max(peak, abs(d))
     return s2, s4, peak
+
+
+@numba.njit(cache=True, error_model='numpy')
+def aligned_difference_bins(samples: FloatArray, lobes: int, bins: int, align: int) -> FloatArray:
+    """Return the energy profile of revolution-to-revolution differences, best-aligned.
+
+    ``samples`` (revs, m) holds ``lobes`` chamber passages per revolution. Each passage of
+    revolution r + 1 is compared with the same passage of revolution r shifted by
+    -align..align samples (the flattened signal, zeros outside it); at the shift with the
+    least difference energy, half the squared difference is averaged into ``bins`` phase
+    bins. Returns shape (revs - 1, lobes, bins).
+    """
+    revs, m = samples.shape
+    per_passage = m // lobes
+    per_bin = per_passage // bins
+    flat = samples.ravel()
+    total = flat.size
+    out = np.zeros((revs - 1, lobes, bins))
+    for r in range(revs - 1):
+        for j in range(lobes):
+            start = (r + 1) * m + j * per_passage  # the later passage's first sample
+            best_lag = 0
+            best = math.inf
+            for lag in range(-align, align + 1):
+                energy = 0.0
+                for i in range(per_passage):
+                    k = start - m + i + lag
+                    earlier = flat[k] if 0 <= k < total else 0.0
+                    d = flat[start + i] - earlier
+                    energy += d * d
+                if energy < best:
+                    best = energy
+                    best_lag = lag
+            for i in range(per_passage):
+                k = start - m + i + best_lag
+                earlier = flat[k] if 0 <= k < total else 0.0
+                d = flat[start + i] - earlier
+                out[r, j, i // per_bin] += 0.5 * d * d
+            for b in range(bins):
+                out[r, j, b] /= per_bin
+    return out
