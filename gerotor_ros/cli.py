@@ -15,7 +15,7 @@ import yaml
 
 from gerotor_ros.core.errors import GerotorError
 from gerotor_ros.core.params import load_params_file
-from gerotor_ros.specs import node_specs
+from gerotor_ros.specs import node_params, node_specs
 
 NODE_MODULES = {
     'band_rms': 'gerotor_ros.nodes.band_rms',
@@ -33,7 +33,9 @@ NODE_MODULES = {
 def _cmd_params(args: argparse.Namespace) -> int:
     specs = node_specs(args.node)
     if args.check:
-        values = specs.validate(load_params_file(args.check, args.node))
+        # What the node does with the file: every section must apply to a node, unknown
+        # names are errors, and the checks across parameters run too.
+        values = node_params(args.node, [args.check])
         print(f'{args.check}: {len(values)} parameters of {args.node} valid')
         return 0
     print(specs.markdown_table())

@@ -8,8 +8,9 @@ the tests use the same specs to load and validate ``config/*.yaml`` without ROS.
 from __future__ import annotations
 
 import dataclasses
+import difflib
 import math
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Collection, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -181,9 +182,7 @@ class ParamSet:
         """
         unknown = sorted(set(values) - set(self._specs))
         if unknown:
-            raise ParameterError(
-                f'unknown parameter(s) {", ".join(unknown)}; known: {", ".join(self._specs)}'
-            )
+            raise ParameterError(unknown_names_message(unknown, self._specs))
         if complete:
             missing = [n for n in self._specs if n not in values]
             if missing:
@@ -216,31 +215,74 @@ class ParamSet:
         return '\n'.join(rows)
 
 
-def load_params_file(path: str | Path, node_name: str) -> dict[str, Any]:
+def unknown_names_message(unknown: Sequence[str], known: Iterable[str]) -> str:
+    """Return 'unknown parameter(s) ...' with the closest known name of each."""
+    known = list(known)
+    parts = []
+    for name in unknown:
+        close = difflib.get_close_matches(name, known, n=1, cutoff=0.6)
+        parts.append(f'{name} (did you mean {close[0]}?)' if close else name)
+    return f'unknown parameter(s) {", ".join(parts)}; `gerotor params NODE` lists them all'
+
+
+def load_params_file(
+    path: str | Path, node_name: str, known_nodes: Collection[str] | None = None
+) -> dict[str, Any]:
     """Read the ``ros__parameters`` of ``node_name`` from a ROS 2 parameter YAML file.
 
-    Accepts the standard layout ``node_name: {ros__parameters: {...}}``, with ``/**`` as a
-    wildcard node name and namespaced names such as ``/gerotor/band_rms``.
+    Sections are matched as rcl matches them to a node in the ``/gerotor`` namespace: ``/**``
+    (every node), ``/**/name``, ``/*/name``, ``/gerotor/name`` or ``/gerotor/**``; a key
+    without a leading slash is taken from the root (``band_rms:`` means ``/band_rms``,
+    which no node of the suite is).
+
+    Parameters
+    ----------
+    path : str or Path
+        The YAML file.
+    node_name : str
+        The node whose parameters are read.
+    known_nodes : collection of str, optional
+        The suite's nodes: a section that applies to none of them is an error (a node
+        started with the file would silently ignore it).
 
     Raises
     ------
     ParameterError
-        If the file is unreadable or has no section for the node.
+        If the file is unreadable, not YAML of the ROS layout, or (with ``known_nodes``) has a
+        section that applies to no node.
     """
     path = Path(path)
     try:
-        document = yaml.safe_load(path.read_text())
+        document = yaml.safe_load(path.read_text(encoding='utf-8'))
+    except UnicodeDecodeError:
+        raise ParameterError(f'parameter file {path} is not UTF-8 text') from None
     except (OSError, yaml.YAMLError) as exc:
-        raise ParameterError(f'cannot read parameter file {path}: {exc}') from None
+        detail = str(exc).replace('\n', ' ')
+        raise ParameterError(f'cannot read parameter file {path}: {detail}') from None
     if not isinstance(document, dict):
         raise ParameterError(f'parameter file {path}: expected a mapping of node names')
     merged: dict[str, Any] = {}
     for key, section in document.items():
+        if known_nodes is not None and not any(_matches_node(str(key), n) for n in known_nodes):
+            last = str(key).rstrip('/').split('/')[-1]
+            hint = (
+                f"node names are fully qualified: write '/**/{last}' or '/gerotor/{last}'"
+                if last in known_nodes
+                else f'no node is named {last!r}; nodes: {", ".join(sorted(known_nodes))}'
+            )
+            raise ParameterError(
+                f'parameter file {path}: section {key!r} applies to no node ({hint})'
+            )
         if not _matches_node(str(key), node_name):
             continue
         if not isinstance(section, dict) or 'ros__parameters' not in section:
             raise ParameterError(f'parameter file {path}: {key!r} has no ros__parameters')
-        merged.update(flatten_params(section['ros__parameters'] or {}))
+        parameters = section['ros__parameters'] or {}
+        if not isinstance(parameters, dict):
+            raise ParameterError(
+                f'parameter file {path}: {key!r} ros__parameters is not a mapping'
+            )
+        merged.update(flatten_params(parameters))
     return merged
 
 
@@ -259,10 +301,14 @@ def flatten_params(values: dict[str, Any], prefix: str = '') -> dict[str, Any]:
     return flat
 
 
-def _matches_node(key: str, node_name: str) -> bool:
-    if key in ('/**', '**'):
+def _matches_node(key: str, node_name: str, namespace: str = 'gerotor') -> bool:
+    """Return whether a params-file section ``key`` applies to ``/namespace/node_name``."""
+    parts = (key if key.startswith('/') else '/' + key).rstrip('/').split('/')[1:]
+    if parts in (['**'], ['*', '**']):
         return True
-    return key.rstrip('/').split('/')[-1] == node_name
+    if len(parts) != 2:
+        return False
+    return parts[0] in ('**', '*', namespace) and parts[1] in (node_name, '**', '*')
 
 
 def split_list(value: Sequence[float], width: int, name: str) -> list[tuple[float, ...]]:

@@ -10,12 +10,13 @@ from typing import Any
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 
 from gerotor_ros.core.errors import GerotorError, ParameterError
 from gerotor_ros.core.params import ParamSet
 from gerotor_ros.ros import qos
-from gerotor_ros.ros.params import declare_params
+from gerotor_ros.ros.params import HOSTED_NAMES, check_params_files, declare_params
 
 try:
     from rclpy.event_handler import PublisherEventCallbacks
@@ -145,7 +146,21 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: Sequence[str] | Non
     overhead is paid per process). Each node still reads its own parameters
     (``/**/<node>:`` keys of the params files).
     """
-    rclpy.init(args=list(args) if args is not None else None)
+    argv = list(args) if args is not None else sys.argv
+    try:
+        # rcl parses the params files in init and fails with a traceback; read them first.
+        check_params_files(argv, '')
+        rclpy.init(args=list(args) if args is not None else None)
+    except ParameterError as exc:
+        print(f'error: {exc}', file=sys.stderr)
+        return 2
+    except _rclpy.RCLError as exc:
+        print(f'error: ROS arguments: {str(exc).splitlines()[-1]}', file=sys.stderr)
+        return 2
+    # A plain -p in a composed process reaches every hosted node: a name that one of them
+    # knows is not a typo for the others.
+    HOSTED_NAMES.clear()
+    HOSTED_NAMES.update(n for f in factories for n in getattr(f, 'SPECS', ParamSet([])).names())
     nodes: list[Node] = []
     where = ''
     try:

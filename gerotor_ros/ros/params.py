@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any
 
 from rcl_interfaces.msg import (
@@ -18,7 +18,12 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from gerotor_ros.core.errors import ParameterError
-from gerotor_ros.core.params import ParamSet, ParamSpec
+from gerotor_ros.core.params import (
+    ParamSet,
+    ParamSpec,
+    load_params_file,
+    unknown_names_message,
+)
 
 _ROS_TYPES = {
     'bool': ParameterType.PARAMETER_BOOL,
@@ -31,6 +36,31 @@ _ROS_TYPES = {
     'string[]': ParameterType.PARAMETER_STRING_ARRAY,
 }
 _INT_LIMIT = 2**63 - 1
+
+ROS_OWN = frozenset({'use_sim_time', 'start_type_description_service'})
+"""Parameters rclpy declares on every node itself."""
+
+HOSTED_NAMES: set[str] = set()
+"""Parameter names of every node in this process (set by ``run_nodes``)."""
+
+
+def check_params_files(argv: Sequence[str], node_name: str) -> None:
+    """Check every ``--params-file`` of the command line as the node's own reading would.
+
+    rclpy silently skips a section whose key matches no node (``band_rms:`` instead of
+    ``/**/band_rms:``); here that is an error naming the fix, as for ``gerotor params
+    --check``.
+
+    Raises
+    ------
+    ParameterError
+        If a params file is unreadable or has a section that applies to no node.
+    """
+    from gerotor_ros.specs import NODE_SPECS
+
+    files = [argv[i + 1] for i, a in enumerate(argv[:-1]) if a == '--params-file']
+    for path in files:
+        load_params_file(path, node_name, NODE_SPECS)
 
 
 def descriptor(spec: ParamSpec) -> ParameterDescriptor:
@@ -74,9 +104,23 @@ def declare_params(
         If an override is of the wrong type, out of range or not a known choice.
     """
     overrides = getattr(node, '_parameter_overrides', {})
+    # A typo in a -p name or a params file would otherwise start the node with defaults.
+    unknown = sorted(
+        name
+        for name in overrides
+        if name not in specs.names()
+        and name not in ROS_OWN
+        and name not in HOSTED_NAMES
+        and not name.startswith('qos_overrides.')
+    )
+    if unknown:
+        raise ParameterError(unknown_names_message(unknown, specs.names()))
     for spec in specs:
         if spec.name in overrides:
-            spec.validate(overrides[spec.name].value)
+            value = spec.validate(overrides[spec.name].value)
+            if spec.element_type is float:
+                # YAML writes 2000 for 2000.0; rclpy would refuse an INTEGER for a DOUBLE.
+                overrides[spec.name] = Parameter(spec.name, value=value)
         try:
             node.declare_parameter(spec.name, spec.default, descriptor(spec))
         except (InvalidParameterValueException, InvalidParameterTypeException) as exc:

@@ -64,8 +64,24 @@ def node_params(node: str, files: Sequence[str | Path] = ()) -> dict[str, Any]:
     specs = node_specs(node)
     values: dict[str, Any] = {}
     for path in files:
-        values.update(load_params_file(path, node))
-    return specs.validate(values)
+        values.update(load_params_file(path, node, NODE_SPECS))
+    validated = specs.validate(values)
+    check_together(node, validated)
+    return validated
+
+
+def check_together(node: str, values: dict[str, Any]) -> None:
+    """Run the checks across parameters that the node runs when it starts.
+
+    Raises
+    ------
+    ParameterError
+        If values valid one by one do not fit together (a detector rule's alert level
+        above its danger level, an empty speed range, ...).
+    """
+    if node == 'detector':
+        for rule in RULES:
+            rule_config(rule, values)  # its message names the rule
 
 
 @dataclass(frozen=True)
@@ -114,6 +130,7 @@ __all__ = [
     'TACH_SPECS',
     'TSA_SPECS',
     'MonitoringParams',
+    'check_together',
     'monitor_config',
     'node_params',
     'node_specs',
