@@ -179,6 +179,14 @@ def _cmd_replay(args: argparse.Namespace) -> int:
     if out.exists() and not out.is_dir():
         print(f'gerotor: error: --out {out} exists and is not a directory', file=sys.stderr)
         return 2
+    try:  # before the replay runs, not after it
+        out.mkdir(parents=True, exist_ok=True)
+        probe = out / '.gerotor-write-test'
+        probe.write_bytes(b'')
+        probe.unlink()
+    except OSError as exc:
+        print(f'gerotor: error: --out {out}: {exc.strerror or exc}', file=sys.stderr)
+        return 2
     measured, contents = replay_bag(bag, progress, jobs=args.jobs, params=params)
     print(file=sys.stderr)
     op = operating_point(measured)

@@ -239,10 +239,11 @@ def _read_recovered_sqlite(part: Path, contents: BagContents) -> Iterator[RawMes
     import sqlite3
 
     db = sorted(part.glob('*.db3'))[0]
-    contents.problems.append(
-        f'{part} has no metadata.yaml (the recorder was killed?): read the committed '
-        f'messages of {db.name}'
-    )
+    if not (part / 'metadata.yaml').exists():
+        contents.problems.append(
+            f'{part} has no metadata.yaml (the recorder was killed?): read the committed '
+            f'messages of {db.name}'
+        )
     try:
         conn = sqlite3.connect(db)
         try:
@@ -310,7 +311,13 @@ def _read_part(
     try:
         reader = reader_cls(part)
         reader.open()
-    except error_cls as exc:
+    except (error_cls, UnicodeDecodeError, ValueError) as exc:
+        # A damaged metadata.yaml (not UTF-8, not YAML) does not open either; the storage
+        # file beside it is read as after a killed recorder.
+        if list(part.glob('*.db3')) and not list(part.glob('*.mcap')):
+            contents.problems.append(f'{part} does not open ({exc}); reading its database')
+            yield from _read_recovered_sqlite(part, contents)
+            return
         if list(part.glob('*.mcap')):
             # A truncated MCAP (no summary) does not open; its complete records still read.
             contents.problems.append(f'{part} does not open ({exc}); recovering what is readable')
@@ -344,7 +351,7 @@ def topic_types(path: Path) -> dict[str, str]:
         try:
             with Reader(part) as reader:
                 types.update({c.topic: c.msgtype for c in reader.connections})
-        except ReaderError:
+        except (ReaderError, UnicodeDecodeError, ValueError):
             continue
     return types
 
