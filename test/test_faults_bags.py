@@ -20,9 +20,12 @@ def _gerotor(*args, cwd) -> subprocess.CompletedProcess[str]:
     )
 
 
-@pytest.mark.parametrize('storage', [StoragePlugin.MCAP, StoragePlugin.SQLITE3], ids=['mcap', 'sqlite3'])
 @pytest.mark.parametrize(
-    'damage', [b'\xff\xfe\x00 not utf-8 \x80', b'rosbag2_bagfile_information: [unclosed\n'],
+    'storage', [StoragePlugin.MCAP, StoragePlugin.SQLITE3], ids=['mcap', 'sqlite3']
+)
+@pytest.mark.parametrize(
+    'damage',
+    [b'\xff\xfe\x00 not utf-8 \x80', b'rosbag2_bagfile_information: [unclosed\n'],
     ids=['not-utf8', 'not-yaml'],
 )
 def test_a_damaged_metadata_file_is_named_and_the_storage_file_beside_it_is_read(

@@ -79,7 +79,7 @@ class BandRmsNode(GerotorNode):
     def node_status(self) -> tuple[str, str, dict[str, Any]]:
         level, message, values = super().node_status()
         if self.input.info is None:
-            return 'STALE', 'waiting for daq/info', values
+            return 'STALE', self.input.waiting_message, values
         values.update(blocks=self.input.blocks, gaps=self.input.gaps, frames=self.frames_published)
         return level, message, values
 

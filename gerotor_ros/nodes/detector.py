@@ -162,6 +162,8 @@ class DetectorNode(GerotorNode):
         state = self._state
         values['blocks'] = self.input.blocks
         if state == 'waiting':
+            if self.input.info is None:
+                return 'STALE', self.input.waiting_message, values
             return 'STALE', 'waiting for daq/frames', values
         if state == 'stale':
             return 'STALE', 'no daq/frames', values

@@ -149,7 +149,7 @@ class TsaNode(GerotorNode):
     def node_status(self) -> tuple[str, str, dict[str, Any]]:
         level, message, values = super().node_status()
         if self.input.info is None:
-            return 'STALE', 'waiting for daq/info', values
+            return 'STALE', self.input.waiting_message, values
         values.update(
             tsa_records=self.records,
             frames=self.frames_out,

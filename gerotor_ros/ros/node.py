@@ -185,6 +185,11 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: Sequence[str] | Non
         time.sleep(LINGER_S)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except _rclpy.RCLError:
+        # Ctrl-C shuts the context down while a callback may be publishing: its "context is
+        # invalid" error is the stop itself, not a failure.
+        if rclpy.ok():
+            raise
     finally:
         for node in nodes:
             node.destroy_node()

@@ -61,6 +61,8 @@ class StreamInput:
         self._on_gap = on_gap
         self.sequencer = BlockSequencer()
         self.last_stamp_ns: int | None = None
+        self.rejected_info = ''
+        """Why the last daq/info was refused (empty once a valid one is in force)."""
         node.create_subscription(String, 'daq/info', self._info_cb, qos.LATCHED)
         self._frames_sub = node.create_subscription(
             PointCloud2, 'daq/frames', self._frames_cb, qos.FRAMES
@@ -85,6 +87,13 @@ class StreamInput:
     def gaps(self) -> int:
         """Return the gaps found so far."""
         return self.sequencer.gaps
+
+    @property
+    def waiting_message(self) -> str:
+        """Return the status message while no valid ``daq/info`` is in force."""
+        if self.rejected_info:
+            return f'waiting for a valid daq/info: {self.rejected_info}'
+        return 'waiting for daq/info'
 
     def index_to_ns(self, index: int) -> int:
         """Return the stamp (ns) of stream sample ``index`` of the current segment."""
@@ -114,8 +123,11 @@ class StreamInput:
                 )
                 self._on_gap(event)
             elif isinstance(event, Segment):
+                self.rejected_info = ''
                 self._on_segment(event.info)
             elif isinstance(event, Rejected):
+                if event.kind == 'bad daq/info':
+                    self.rejected_info = event.reason
                 self._node.report_error(event.reason, event.kind)
                 if self._on_rejected is not None:
                     self._on_rejected(event)

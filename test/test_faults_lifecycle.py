@@ -1,0 +1,28 @@
+"""Fault catalogue, process lifecycle: stopping a node that is busy publishing."""
+
+from __future__ import annotations
+
+import signal
+
+import pytest
+
+
+@pytest.mark.parametrize('round_', range(6))
+def test_sim_rig_stopped_by_sigint_while_publishing_to_a_subscriber_exits_cleanly(
+    launch, ros_client, round_
+):
+    from sensor_msgs.msg import PointCloud2
+
+    from gerotor_ros.ros import qos
+
+    received: list = []
+    ros_client.node.create_subscription(
+        PointCloud2, '/gerotor/daq/frames', received.append, qos.FRAMES
+    )
+    node = launch('sim_rig', '-p', 'rate_factor:=4.0')
+    assert ros_client.spin_until(lambda: len(received) > 20, timeout=30.0), node.stderr
+    # A different moment of the publishing cycle each round.
+    ros_client.spin_for(0.013 * round_)
+    code = node.stop(signal.SIGINT)
+    assert code == 0, node.stderr
+    assert 'Traceback' not in node.stderr and 'RCLError' not in node.stderr, node.stderr
