@@ -3,6 +3,7 @@
   ros__parameters:
     output: bags/gerotor
     storage: mcap
+    append: false
     topics: [/gerotor/daq/*, /gerotor/encoder/*, /gerotor/sim/*, /gerotor/monitor/*, /gerotor/band_rms/*, /gerotor/tsa/*, /gerotor/alerts, /diagnostics]
     exclude: [/gerotor/tsa/*/waveform, /gerotor/tsa/*/order_spectrum]
     split_size_mb: 0.0

@@ -41,6 +41,10 @@ class RigStatus:
     dba: float = math.nan
     states: dict[str, str] = field(default_factory=dict)
     alerts: list[Alert] = field(default_factory=list)
+    crashes: dict[str, list[int]] = field(default_factory=dict)
+    """Exit codes of each node's unexpected exits (restarted or not)."""
+    exit_code: int = 0
+    """0: ran and stopped cleanly; 3: nodes crashed and were restarted; 1: a node failed."""
 
     def line(self) -> str:
         """Return the one-line status."""
@@ -64,6 +68,12 @@ def level_name(level: bytes | int) -> str:
 
 MONITORS = ('band_rms', 'tsa', 'detector')
 """The nodes the composed ``monitors`` executable hosts."""
+
+RESTART_DELAYS_S = (0.5, 1.0, 2.0, 4.0, 8.0)
+"""Back-off before each restart of a crashed node; after the last one it stays down."""
+
+EXIT_RECOVERED = 3
+"""Exit code of ``gerotor up`` when nodes crashed and were restarted."""
 
 
 def _node_command(node: str, scenario: Path | None, extra: list[str]) -> list[str]:
@@ -96,16 +106,31 @@ def start_graph(
     misses the first frames.
     """
     log_dir.mkdir(parents=True, exist_ok=True)
-    path = scenario_file(scenario) if scenario else None
     procs = {}
     monitors = ('monitors',) if composed else MONITORS
     for node in monitors + (('recorder',) if record is not None else ()):
-        extra = ['-p', f'output:={record}'] if node == 'recorder' else []
-        log = (log_dir / f'{node}.log').open('wb')
-        procs[node] = subprocess.Popen(
-            _node_command(node, path, extra), stdout=log, stderr=subprocess.STDOUT
-        )
+        procs[node] = spawn(node, scenario, log_dir, record)
     return procs
+
+
+def spawn(
+    node: str,
+    scenario: str | None,
+    log_dir: Path,
+    record: Path | None = None,
+    restart: bool = False,
+) -> subprocess.Popen[bytes]:
+    """Start one graph node, its output appended to ``log_dir/<node>.log``.
+
+    A restarted recorder adds parts to the bag it was writing (``append``) rather than
+    refusing the existing bag.
+    """
+    path = scenario_file(scenario) if scenario else None
+    extra = ['-p', f'output:={record}'] if node == 'recorder' else []
+    if node == 'recorder' and restart:
+        extra += ['-p', 'append:=true']
+    log = (log_dir / f'{node}.log').open('ab' if restart else 'wb')
+    return subprocess.Popen(_node_command(node, path, extra), stdout=log, stderr=subprocess.STDOUT)
 
 
 def start_source(
@@ -143,10 +168,14 @@ def run_up(
     stream: TextIO = sys.stdout,
     record: Path | None = None,
     composed: bool = False,
+    restart: bool = True,
 ) -> RigStatus:
     """Run the graph until Ctrl-C or the end of ``duration_s`` simulated seconds.
 
-    ``composed`` runs the three monitors in one process (``monitors``).
+    ``composed`` runs the three monitors in one process (``monitors``). A monitor or the
+    recorder that exits unexpectedly is reported and, with ``restart``, started again after
+    RESTART_DELAYS_S (the others keep running; a restarted recorder adds a part to the same
+    bag); without ``restart`` the whole graph stops. ``status.exit_code`` says what happened.
     """
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
@@ -232,6 +261,45 @@ def run_up(
         node.create_subscription(JointState, '/gerotor/band_rms/accel_x', on_levels, qos.STREAM)
         node.create_subscription(JointState, '/gerotor/band_rms/mic', on_mic, qos.STREAM)
         last_print = 0.0
+        pending: dict[str, float] = {}  # node -> monotonic time of its restart
+        given_up: set[str] = set()
+
+        def supervise(
+            procs: dict[str, subprocess.Popen[bytes]],
+            pending: dict[str, float],
+            given_up: set[str],
+            now: float,
+        ) -> bool:
+            """Restart crashed nodes when due; return True when the graph must stop."""
+            for name, proc in procs.items():
+                if name == 'sim_rig' or name in pending or name in given_up:
+                    continue
+                if proc.poll() is None:
+                    continue
+                codes = status.crashes.setdefault(name, [])
+                codes.append(int(proc.returncode))
+                logs = out / 'logs' / f'{name}.log'
+                if not restart:
+                    print(f'\n{name} exited with code {proc.returncode}; stopping (see {logs})',
+                          file=stream, flush=True)  # fmt: skip
+                    return True
+                if len(codes) > len(RESTART_DELAYS_S):
+                    given_up.add(name)
+                    print(f'\n{name} exited with code {proc.returncode} {len(codes)} times; '
+                          f'left stopped, the others go on (see {logs})',
+                          file=stream, flush=True)  # fmt: skip
+                    continue
+                delay = RESTART_DELAYS_S[len(codes) - 1]
+                pending[name] = now + delay
+                print(f'\n{name} exited with code {proc.returncode}; restarting in {delay:g} s '
+                      f'(restart {len(codes)} of {len(RESTART_DELAYS_S)}; see {logs})',
+                      file=stream, flush=True)  # fmt: skip
+            for name, due in list(pending.items()):
+                if now >= due:
+                    procs[name] = spawn(name, scenario, out / 'logs', record, restart=True)
+                    del pending[name]
+            return False
+
         while True:
             executor.spin_once(timeout_sec=0.1)
             if not context.ok():
@@ -252,9 +320,7 @@ def run_up(
                 while time.monotonic() < end:
                     executor.spin_once(timeout_sec=0.1)
                 break
-            dead = [n for n, p in procs.items() if p.poll() is not None and n != 'sim_rig']
-            if dead:
-                print(f'\nnode(s) {", ".join(dead)} stopped; see {out / "logs"}', file=stream)
+            if supervise(procs, pending, given_up, now):
                 break
     except (KeyboardInterrupt, ExternalShutdownException):
         print('\nstopping...', file=stream)
@@ -274,4 +340,9 @@ def run_up(
     print(('\n' if tty else '') + f'stopped: exit codes {codes}', file=stream)
     if bad:
         print(f'nodes failed: {bad}; logs in {out / "logs"}', file=stream)
+    if status.crashes:
+        print(f'crashes: {status.crashes}', file=stream)
+    status.exit_code = (
+        1 if bad or (status.crashes and not restart) else (EXIT_RECOVERED if status.crashes else 0)
+    )
     return status

@@ -107,13 +107,15 @@ def _cmd_up(args: argparse.Namespace) -> int:
         args.rate_factor,
         record=record,
         composed=args.composed,
+        restart=not args.no_restart,
     )
     raised = [a for a in status.alerts if a.level in ('WARN', 'ERROR')]
     logs = Path(args.out) / 'logs'
     print(f'{len(raised)} alert level change(s) to WARN/ERROR; node logs in {logs}')
     if record is not None:
         print(f'bag: {record}')
-    return 0
+    # 0 clean, 3 nodes crashed and were restarted, 1 a node failed (README, gerotor up).
+    return status.exit_code
 
 
 def _cmd_bag_info(args: argparse.Namespace) -> int:
@@ -305,6 +307,11 @@ def build_parser() -> argparse.ArgumentParser:
         '--composed',
         action='store_true',
         help='run band_rms, tsa and detector in one process (less CPU, less isolation)',
+    )
+    up.add_argument(
+        '--no-restart',
+        action='store_true',
+        help='stop the whole graph when a node exits unexpectedly (default: restart it)',
     )
     up.set_defaults(func=_cmd_up)
 

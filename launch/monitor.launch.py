@@ -28,6 +28,9 @@ def generate_launch_description() -> LaunchDescription:
             namespace='gerotor',
             parameters=[os.path.join(config, f'{name}.yaml')],
             output='screen',
+            # A crashed monitor comes back on its own; the others never stopped.
+            respawn=True,
+            respawn_delay=1.0,
             condition=UnlessCondition(composed),
         )
         for name in nodes
@@ -39,6 +42,8 @@ def generate_launch_description() -> LaunchDescription:
         namespace='gerotor',
         parameters=[os.path.join(config, f'{name}.yaml') for name in nodes],
         output='screen',
+        respawn=True,
+        respawn_delay=1.0,
         condition=IfCondition(composed),
     )
     argument = DeclareLaunchArgument(

@@ -62,6 +62,9 @@ class BagWriter:
         ``'mcap'`` (default) or ``'sqlite3'``.
     split_size_bytes, split_duration_s : float
         Start a new part when either is reached (0 = never).
+    append : bool
+        If the bag exists, add parts after its last one (a recorder restarted after a
+        crash); otherwise an existing bag is an error.
     """
 
     def __init__(
@@ -70,6 +73,7 @@ class BagWriter:
         storage: str = 'mcap',
         split_size_bytes: float = 0,
         split_duration_s: float = 0,
+        append: bool = False,
     ) -> None:
         from rosbags.rosbag2 import StoragePlugin
 
@@ -85,16 +89,15 @@ class BagWriter:
         self._latched: set[str] = set()
         self._store = typestore()
         self._writer: Any = None
+        self._next_part = len(bag_parts(self.base)) if append and self.base.exists() else 0
         self._open_part()
 
     def _open_part(self) -> None:
         from rosbags.rosbag2 import StoragePlugin, Writer
 
-        path = (
-            self.base
-            if not self.parts
-            else self.base.with_name(f'{self.base.name}_{len(self.parts)}')
-        )
+        k = self._next_part
+        path = self.base if k == 0 else self.base.with_name(f'{self.base.name}_{k}')
+        self._next_part += 1
         if path.exists():
             raise BagError(f'bag {path} exists already; choose another output')
         self._writer = Writer(path, version=8, storage_plugin=self.plugin)

@@ -37,7 +37,11 @@ class RecorderNode(GerotorNode):
         p = self.params
         try:
             self.writer = BagWriter(
-                Path(p['output']), p['storage'], p['split_size_mb'] * 2**20, p['split_duration_s']
+                Path(p['output']),
+                p['storage'],
+                p['split_size_mb'] * 2**20,
+                p['split_duration_s'],
+                append=p['append'],
             )
         except BagError as exc:
             raise ParameterError(str(exc)) from None

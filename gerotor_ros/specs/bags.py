@@ -8,6 +8,7 @@ RECORDER_SPECS = ParamSet(
     [
         ParamSpec('output', 'bags/gerotor', '', 'Bag directory to create (must not exist)'),
         ParamSpec('storage', 'mcap', '', 'Storage format', choices=('mcap', 'sqlite3')),
+        ParamSpec('append', False, '', 'If the output bag exists, add parts after its last one (a restart after a crash)'),
         ParamSpec('topics', ['/gerotor/daq/*', '/gerotor/encoder/*', '/gerotor/sim/*', '/gerotor/monitor/*', '/gerotor/band_rms/*', '/gerotor/tsa/*', '/gerotor/alerts', '/diagnostics'], '', 'Topics to record (fnmatch patterns)'),
         ParamSpec('exclude', ['/gerotor/tsa/*/waveform', '/gerotor/tsa/*/order_spectrum'], '', 'Topics not recorded (fnmatch patterns)'),
         ParamSpec('split_size_mb', 0.0, 'MiB', 'Start a new bag part after this size (0 = never)', 0.0, 1e6),

@@ -1,0 +1,92 @@
+"""Fault catalogue, supervision: a node of ``gerotor up`` killed mid-run.
+
+The graph runs as a user runs it (``gerotor up``, real processes over DDS); a node is
+killed with SIGKILL, as the kernel's OOM killer or a crash would end it.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+from conftest import BIN
+
+from gerotor_ros.bag.info import bag_info
+from gerotor_ros.bag.store import bag_parts
+
+
+def _pid_of(node: str, domain: str) -> int | None:
+    for proc in Path('/proc').iterdir():
+        if not proc.name.isdigit():
+            continue
+        try:
+            env = (proc / 'environ').read_bytes().split(b'\0')
+            argv = (proc / 'cmdline').read_bytes().split(b'\0')
+        except OSError:
+            continue
+        # A console script runs as "python .venv/bin/<node> ...".
+        script = f'/bin/{node}'.encode()
+        if f'ROS_DOMAIN_ID={domain}'.encode() in env and any(a.endswith(script) for a in argv[:2]):
+            return int(proc.name)
+    return None
+
+
+def _up_and_kill(ros_env, tmp_path, node: str, *extra: str) -> tuple[int, str]:
+    """Run healthy_700 for 8 simulated s, SIGKILL ``node`` once the rig runs; return (rc, out)."""
+    proc = subprocess.Popen(
+        [str(BIN / 'gerotor'), 'up', 'healthy_700', '--duration', '8', '--out', str(tmp_path / 'up'),
+         '--record', str(tmp_path / 'bag'), *extra],
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=ros_env,
+    )  # fmt: skip
+    lines = []
+    deadline = time.monotonic() + 90
+    while time.monotonic() < deadline:
+        line = proc.stdout.readline()
+        lines.append(line)
+        if '700 rpm' in line:
+            break
+    time.sleep(1.0)
+    pid = _pid_of(node, ros_env['ROS_DOMAIN_ID'])
+    assert pid is not None, ''.join(lines)
+    os.kill(pid, signal.SIGKILL)
+    try:
+        out, _ = proc.communicate(timeout=120)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        out, _ = proc.communicate()
+    return proc.returncode, ''.join(lines) + out
+
+
+def test_a_killed_monitor_is_restarted_and_the_rest_go_on(ros_env, tmp_path):
+    code, out = _up_and_kill(ros_env, tmp_path, 'detector')
+    assert 'detector exited with code -9; restarting in 0.5 s' in out, out
+    assert code == 3, out  # crashed and restarted
+    for name in ('band_rms', 'tsa', 'detector', 'recorder', 'sim_rig'):
+        assert f"'{name}': 0" in out, out
+    info = bag_info(tmp_path / 'bag')
+    assert info['topics']['/gerotor/daq/frames']['count'] == 400  # 8 s: the recorder went on
+    assert len(bag_parts(tmp_path / 'bag')) == 1
+
+
+def test_a_killed_recorder_goes_on_in_a_new_part_of_the_same_bag(ros_env, tmp_path):
+    code, out = _up_and_kill(ros_env, tmp_path, 'recorder')
+    assert 'recorder exited with code -9; restarting in 0.5 s' in out, out
+    assert code == 3, out
+    parts = bag_parts(tmp_path / 'bag')
+    assert len(parts) == 2
+    info = bag_info(tmp_path / 'bag')
+    frames = info['topics']['/gerotor/daq/frames']['count']
+    # Lost: what the kill cut short and the restart (0.5 s back-off + start-up) at 50 blocks/s.
+    assert 300 <= frames < 400, info
+    assert info['gaps'], info  # the hole is a gap of the bag, not silently joined
+
+
+def test_without_restart_a_killed_node_stops_the_graph_and_the_exit_code_says_so(
+    ros_env, tmp_path
+):
+    code, out = _up_and_kill(ros_env, tmp_path, 'tsa', '--no-restart')
+    assert 'tsa exited with code -9; stopping' in out, out
+    assert code == 1, out
