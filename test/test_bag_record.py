@@ -120,7 +120,16 @@ def test_after_a_hard_kill_the_written_chunks_are_still_readable(
         'wait_for_subscribers:=1',
         params_file=CONFIG / 'sim_rig.yaml',
     )
-    ros_client.spin_for(5.0)
+    from sensor_msgs.msg import PointCloud2
+
+    from gerotor_ros.ros import qos
+
+    # Kill after 3 s of published data (not after a wall time: a loaded machine starts slow).
+    seen: list = []
+    ros_client.node.create_subscription(
+        PointCloud2, '/gerotor/daq/frames', seen.append, qos.FRAMES
+    )
+    assert ros_client.spin_until(lambda: len(seen) >= 150, timeout=60.0), source.stderr
     recorder.proc.kill()  # SIGKILL: no chance to finish the bag
     recorder.wait()
     source.stop()

@@ -70,14 +70,24 @@ def test_out_of_order_duplicate_nan_and_foreign_blocks_are_rejected_with_their_k
     assert isinstance(dup, Rejected) and dup.kind == 'out-of-order block'
     bad = _block()
     bad[3, 0] = np.nan
-    (nan,) = seq.add_block(_stamp(2048), NAMES, bad)
-    assert nan.kind == 'NaN/inf block' and '1 NaN/inf' in nan.reason
-    (foreign,) = seq.add_block(_stamp(2048), ['accel_y', 'tach'], _block())
+    # NaN in one channel: the block goes on with that column zeroed and named invalid.
+    notice, block = seq.add_block(_stamp(2048), NAMES, bad)
+    assert notice.kind == 'NaN/inf channel' and notice.channels == ('accel_x',)
+    assert '1 NaN/inf samples in accel_x' in notice.reason
+    assert block.invalid == ('accel_x',) and block.data[3, 0] == 0.0 and bad[3, 0] != 0.0
+    (foreign,) = seq.add_block(_stamp(3072), ['accel_y', 'tach'], _block())
     assert foreign.kind == 'malformed block'
-    # The NaN block was dropped: the next good block starts after a gap of its length.
-    events = seq.add_block(_stamp(3072), NAMES, _block())
-    assert events[0] == Gap(2048, 1024)
-    assert seq.rejected == {'out-of-order block': 1, 'NaN/inf block': 1, 'malformed block': 1}
+    # NaN in every channel: dropped, and the next good block starts after a gap of its length.
+    (nan,) = seq.add_block(_stamp(3072), NAMES, np.full_like(_block(), np.nan))
+    assert nan.kind == 'NaN/inf block' and 'every channel' in nan.reason
+    events = seq.add_block(_stamp(4096), NAMES, _block())
+    assert events[0] == Gap(3072, 1024)
+    assert seq.rejected == {
+        'out-of-order block': 1,
+        'NaN/inf channel': 1,
+        'malformed block': 1,
+        'NaN/inf block': 1,
+    }
 
 
 def test_blocks_before_the_stream_description_are_held_then_released_in_order():

@@ -54,3 +54,92 @@ def test_the_only_daq_info_being_invalid_is_said_with_its_reason_and_the_node_li
     message = next(s.message for s in statuses if 'waiting for a valid daq/info' in s.message)
     assert reason in message
     process.assert_alive()
+
+
+def _two_channel_stream(seconds: float = 6.0, rpm: float = 1500.0):
+    """accel_x (mesh tone), accel_y (its second harmonic), a 1/rev tach: (info, blocks)."""
+    import numpy as np
+
+    from gerotor_ros.core.stream import ChannelInfo, StreamInfo
+
+    fs, block = 51200.0, 1024
+    rng = np.random.default_rng(3)
+    n = int(seconds * fs) // block * block
+    theta = 2 * np.pi * rpm / 60 * np.arange(n) / fs
+    accel_x = 2.0 * np.cos(36 * theta) + 0.05 * rng.standard_normal(n)
+    accel_y = 1.0 * np.cos(72 * theta) + 0.05 * rng.standard_normal(n)
+    tach = np.where(np.mod(theta / (2 * np.pi), 1.0) < 0.04, 5.0, 0.0)
+    samples = np.column_stack([accel_x, accel_y, tach]).astype('<f4')
+    info = StreamInfo(
+        fs, block,
+        (ChannelInfo('accel_x', 'm/s^2'), ChannelInfo('accel_y', 'm/s^2'), ChannelInfo('tach', 'V')),
+        'file',
+    )  # fmt: skip
+    blocks = [
+        (round(k * block * 1e9 / fs), samples[k * block : (k + 1) * block])
+        for k in range(n // block)
+    ]
+    return info, blocks
+
+
+def _run(info, blocks):
+    from gerotor_ros.core.monitoring.pipeline import MonitoringPipeline
+    from gerotor_ros.specs import MonitoringParams
+
+    params = MonitoringParams().with_tsa(channels=['accel_x', 'accel_y'])
+    pipe = MonitoringPipeline(params, keep_frames=True)
+    pipe.add_info(info)
+    for stamp_ns, block in blocks:
+        pipe.add_block(stamp_ns, info.channel_names, block)
+    return pipe.finish()
+
+
+def _of(frames, channel):
+    return [(stamp, values) for ch, stamp, values in frames if ch == channel]
+
+
+def test_a_dead_nan_channel_is_a_sensor_fault_of_its_own_and_the_others_are_analysed_as_before():
+    import numpy as np
+
+    info, blocks = _two_channel_stream()
+    clean = _run(info, blocks)
+    dead = [(s, b.copy()) for s, b in blocks]
+    for _, block in dead[100:]:
+        block[:, 1] = np.nan  # accel_y's cable came off, its DAQ channel reads NaN
+    result = _run(info, dead)
+    # accel_x: every tsa and band frame exactly as without the fault; no gap.
+    assert result.gaps == []
+    assert _of(result.frames, 'accel_x') == _of(clean.frames, 'accel_x')
+    assert _of(result.band_frames, 'accel_x') == _of(clean.band_frames, 'accel_x')
+    # accel_y: its frames up to the fault only, and its own sensor fault.
+    t_fault = blocks[100][0]
+    assert _of(result.frames, 'accel_y')
+    assert all(stamp < t_fault for stamp, _ in _of(result.frames, 'accel_y'))
+    assert all(stamp < t_fault for stamp, _ in _of(result.band_frames, 'accel_y'))
+    sensor = [a for a in result.alerts if a['name'] == 'gerotor/sensor/accel_y']
+    assert sensor and sensor[0]['level'] == 'ERROR'
+    assert not [a for a in result.alerts if a['name'] == 'gerotor/sensor/accel_x']
+    assert any('NaN/inf samples in accel_y' in p for p in result.problems), result.problems
+
+
+def test_a_channel_that_comes_back_is_analysed_again_and_the_band_levels_of_the_others_never_stop():
+    import numpy as np
+
+    info, blocks = _two_channel_stream()
+    clean = _run(info, blocks)
+    spell = [(s, b.copy()) for s, b in blocks]
+    for _, block in spell[100:150]:  # 2.0-3.0 s
+        block[5:50, 1] = np.inf
+    result = _run(info, spell)
+    assert _of(result.band_frames, 'accel_x') == _of(clean.band_frames, 'accel_x')
+    t_back = blocks[150][0]
+    assert any(stamp >= t_back for stamp, _ in _of(result.frames, 'accel_y'))
+    assert any(stamp >= t_back for stamp, _ in _of(result.band_frames, 'accel_y'))
+    # accel_x's tsa frames: the same as without the spell while accel_y was out (nothing
+    # stops for it); when accel_y comes back every monitor restarts together, which costs
+    # accel_x the frame in progress, and tracking goes on.
+    frame_ns = round(0.32e9)
+    done = [f for f in _of(clean.frames, 'accel_x') if f[0] + frame_ns <= t_back]
+    assert [f for f in _of(result.frames, 'accel_x') if f[0] + frame_ns <= t_back] == done
+    assert len(done) == 9  # three of them (1.92-2.88 s) completed during the spell
+    assert any(stamp >= t_back for stamp, _ in _of(result.frames, 'accel_x'))

@@ -98,7 +98,9 @@ def test_node_with_params_file_is_seen_and_computes_band_rms(launch, ros_client)
     assert mic['dba'] == pytest.approx(80.0, abs=0.01)
 
 
-def test_nan_block_is_reported_and_skipped_and_the_node_keeps_running(launch, ros_client):
+def test_a_nan_channel_is_reported_its_frame_skipped_and_the_node_keeps_running(
+    launch, ros_client
+):
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
     from std_msgs.msg import String
 
@@ -111,7 +113,9 @@ def test_nan_block_is_reported_and_skipped_and_the_node_keeps_running(launch, ro
         DiagnosticArray, '/diagnostics', lambda m: statuses.extend(m.status), qos.EVENTS
     )
     values: list = []
+    mic: list = []
     _collect(ros_client, '/gerotor/band_rms/accel_x', values)
+    _collect(ros_client, '/gerotor/band_rms/mic', mic)
     info_pub, frames_pub = _publishers(ros_client)
     info_pub.publish(String(data=_info_json([('accel_x', 'm/s^2'), ('mic', 'Pa'), ('tach', 'V')])))
     assert ros_client.spin_until(lambda: frames_pub.get_subscription_count() > 0), node.stderr
@@ -127,7 +131,10 @@ def test_nan_block_is_reported_and_skipped_and_the_node_keeps_running(launch, ro
                 samples[k * BLOCK : (k + 1) * BLOCK], names, round(k * BLOCK * 1e9 / FS), 'pump'
             )
         )
-    assert ros_client.spin_until(lambda: len(values) >= 4)
+    assert ros_client.spin_until(lambda: len(values) >= 5 and len(mic) >= 6)
+    # One frame per block: accel_x's frame of the NaN block is left out, mic's is not.
+    assert [m.header.stamp.nanosec for m in values][0] > 0
+    assert [m.header.stamp.nanosec for m in mic][0] == 0
 
     def warned() -> bool:
         return any(
@@ -136,9 +143,9 @@ def test_nan_block_is_reported_and_skipped_and_the_node_keeps_running(launch, ro
 
     assert ros_client.spin_until(warned, timeout=5.0)
     status = [s for s in statuses if s.name == 'gerotor/band_rms'][-1]
-    assert '1 NaN/inf block' in status.message
+    assert '1 NaN/inf channel' in status.message
     values = {kv.key: kv.value for kv in status.values}
-    assert values['NaN_inf_block'] == '1'
+    assert values['NaN_inf_channel'] == '1'
     node.assert_alive()
 
 

@@ -60,7 +60,7 @@ class BandRmsNode(GerotorNode):
         if self.processor is None:
             return
         try:
-            outputs = self.processor.add_block(block.index, block.data)
+            outputs = self.processor.add_block(block.index, block.data, block.invalid)
         except SignalError as exc:
             self.report_error(f'block at {block.stamp_ns} ns: {exc}')
             return

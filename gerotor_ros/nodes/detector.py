@@ -65,7 +65,7 @@ class DetectorNode(GerotorNode):
         self.last_frames = self.get_clock().now()
         self._state = 'live'
         fault_before = self.alarms.channel_fault
-        changes = self.alarms.add_block(block.data)
+        changes = self.alarms.add_block(block.data, block.invalid)
         if changes:
             statuses = [self._sensor_status(c.channel, c) for c in changes]
             if (self.alarms.channel_fault is None) != (fault_before is None):

@@ -105,7 +105,7 @@ class TsaNode(GerotorNode):
         if processor is None:
             return
         try:
-            frames, records = processor.add_block(block.index, block.data)
+            frames, records = processor.add_block(block.index, block.data, block.invalid)
         except SignalError as exc:
             self.report_error(f'block at {block.stamp_ns} ns dropped, tracking restarts: {exc}')
             processor.restart()

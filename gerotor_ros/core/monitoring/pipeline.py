@@ -327,8 +327,13 @@ class MonitoringPipeline:
         assert self.tsa is not None
         self.tsa.begin(block.index)  # encoder readings after this block need the origin
         self.end_ns = block.stamp_ns + round(block.data.shape[0] * 1e9 / self.tsa.fs)
-        if self._batch and block.data.shape[0] != self._batch[0].data.shape[0]:
-            self._flush()  # a batch holds blocks of one size (the sensor checks count blocks)
+        if self._batch and (
+            block.data.shape[0] != self._batch[0].data.shape[0]
+            or block.invalid != self._batch[0].invalid
+        ):
+            # A batch holds blocks of one size (the sensor checks count blocks) and the
+            # same invalid channels (the processors leave those out).
+            self._flush()
         self._batch.append(block)
         self._batch_samples += block.data.shape[0]
         if self._batch_samples >= BATCH_SAMPLES:
@@ -344,11 +349,12 @@ class MonitoringPipeline:
         index = batch[0].index
         data = batch[0].data if len(batch) == 1 else np.concatenate([b.data for b in batch])
         if self.alarms is not None:
-            for number, change in self.alarms.add_blocks(data, batch[0].data.shape[0]):
+            invalid = batch[0].invalid
+            for number, change in self.alarms.add_blocks(data, batch[0].data.shape[0], invalid):
                 name = f'gerotor/sensor/{change.channel}'
                 self._alert(name, change.level, batch[number].stamp_ns)
         try:
-            frames, records = self.tsa.add_block(index, data)
+            frames, records = self.tsa.add_block(index, data, batch[0].invalid)
         except SignalError as exc:
             self._problem('tsa', f'block at {batch[0].stamp_ns} ns: {exc}; tracking restarts')
             self.tsa.restart()
@@ -358,7 +364,7 @@ class MonitoringPipeline:
         for frame in frames:
             self._frame(frame)
         try:
-            band_outputs = self.bands.add_block(index, data)
+            band_outputs = self.bands.add_block(index, data, batch[0].invalid)
         except SignalError as exc:
             self._problem('band_rms', f'block at {batch[0].stamp_ns} ns: {exc}')
             band_outputs = []
@@ -367,7 +373,12 @@ class MonitoringPipeline:
             if self.keep_frames:
                 stamp = self.sequencer.index_to_ns(out.start_index)
                 self.band_frames.append((out.channel, stamp, out.values))
-        self._add_spectra(data)
+        if batch[0].invalid:
+            # Zeroed samples would enter the averaged spectra: they start afresh after it.
+            self._spectrum = {n: [] for n in self._spectrum}
+            self._spectrum_samples = 0
+        else:
+            self._add_spectra(data)
 
     def _frame(self, frame: FrameOutput) -> None:
         self.channels[frame.channel].add_frame(frame.values)

@@ -32,7 +32,7 @@ from gerotor_ros.core.detect import (
     Transition,
     block_sensor_stats,
 )
-from gerotor_ros.core.errors import ParameterError
+from gerotor_ros.core.errors import ParameterError, SignalError
 from gerotor_ros.core.monitoring.baseline import load_baseline
 from gerotor_ros.core.monitoring.sequencer import Gap
 from gerotor_ros.core.params import split_list
@@ -118,6 +118,7 @@ class TsaProcessor:
                 '(gerotor replay --speed-rpm, or the tsa parameter speed_rpm)'
             )
         self._origin: int | None = None  # stream index of the monitors' sample 0
+        self.suspended: set[str] = set()  # channels left out while their samples are NaN
         self._build()
 
     def _build(self) -> None:
@@ -191,15 +192,31 @@ class TsaProcessor:
         self.angle.add_encoder(np.array([t]), np.array([theta_rad]))
 
     def add_block(
-        self, index: int, data: NDArray[np.floating]
+        self, index: int, data: NDArray[np.floating], invalid: Sequence[str] = ()
     ) -> tuple[list[FrameOutput], list[TsaOutput]]:
         """Process samples (n, channels) starting at stream sample ``index``.
+
+        ``invalid`` channels had NaN/inf samples in this block: a monitored one is left out
+        (the others go on) until its samples are valid again, when tracking restarts with it.
 
         Raises
         ------
         gerotor_ros.core.errors.SignalError
-            If the block cannot be processed; call :meth:`restart` and go on.
+            If the block cannot be processed (the angle's channel is invalid); call
+            :meth:`restart` and go on.
         """
+        angle_channel = (
+            self.params['tach_channel'] if self._tach_column is not None
+            else self.line_channel if self._line_column is not None else None
+        )  # fmt: skip
+        if angle_channel is not None and angle_channel in invalid:
+            raise SignalError(f'{angle_channel} has NaN/inf samples: no shaft angle here')
+        if self.suspended - set(invalid):
+            self.suspended &= set(invalid)
+            self.restart()  # a channel came back: every monitor starts afresh with it
+        for name in invalid:
+            if self.monitors.pop(name, None) is not None:
+                self.suspended.add(name)
         self.begin(index)
         origin = index if self._origin is None else self._origin
         if self._tach_column is not None:
@@ -325,6 +342,7 @@ class BandProcessor:
             for _, name in members:
                 self._keys[name] = keys
         self.channels = [n for n in info.channel_names if n in self._keys]
+        self._invalid_spans: dict[str, list[tuple[int, int]]] = {}
 
     def topic_names(self, channel: str) -> list[str]:
         """Return the published value names of ``channel``, units in the names."""
@@ -336,24 +354,42 @@ class BandProcessor:
         for tracker, _, _ in self.groups:
             tracker.skip(gap.missing)
 
-    def add_block(self, index: int, data: NDArray[np.floating]) -> list[BandOutput]:
+    def add_block(
+        self, index: int, data: NDArray[np.floating], invalid: Sequence[str] = ()
+    ) -> list[BandOutput]:
         """Process samples (n, channels) starting at stream sample ``index``.
+
+        ``invalid`` channels had NaN/inf samples in this block (zeros in ``data``): their
+        frames that overlap it are not output. Every column is analysed on its own, so the
+        other channels' values do not change.
 
         Raises
         ------
         gerotor_ros.core.errors.SignalError
             If a group's block cannot be processed (that group's block is dropped).
         """
+        for name in invalid:
+            self._invalid_spans.setdefault(name, []).append((index, index + data.shape[0]))
         out: list[BandOutput] = []
         for tracker, names, columns in self.groups:
             for levels in tracker.update(data[:, columns]):
                 for k, name in enumerate(names):
+                    if self._overlaps_invalid(name, levels.start_index):
+                        continue
                     values = {
                         key: float(v[k])
                         for key, v in zip(self._keys[name], levels.values.values())
                     }
                     out.append(BandOutput(name, levels.start_index, values))
         return out
+
+    def _overlaps_invalid(self, name: str, start: int) -> bool:
+        spans = self._invalid_spans.get(name)
+        if not spans:
+            return False
+        # Spans that end before this frame cannot touch a later one either (frames advance).
+        spans[:] = [(a, b) for a, b in spans if b > start]
+        return any(a < start + self.frame for a, _ in spans)
 
 
 def max_level(params: Params, unit: str) -> float:
@@ -466,12 +502,14 @@ class AlarmProcessor:
                 changes.append(change)
         return changes
 
-    def add_block(self, data: NDArray[np.floating]) -> list[SensorChange]:
+    def add_block(
+        self, data: NDArray[np.floating], invalid: Sequence[str] = ()
+    ) -> list[SensorChange]:
         """Check one DAQ block (n, channels) of every channel; return level changes."""
-        return [change for _, change in self.add_blocks(data, data.shape[0])]
+        return [change for _, change in self.add_blocks(data, data.shape[0], invalid)]
 
     def add_blocks(
-        self, data: NDArray[np.floating], block_size: int
+        self, data: NDArray[np.floating], block_size: int, invalid: Sequence[str] = ()
     ) -> list[tuple[int, SensorChange]]:
         """Check consecutive DAQ blocks of ``block_size`` samples joined in ``data``.
 
@@ -489,6 +527,8 @@ class AlarmProcessor:
         checks = list(self.sensors.items())
         for b in range(blocks):
             for k, (name, check) in enumerate(checks):
+                if name in invalid:
+                    continue  # counted as a bad block by add_bad_block (NaN/inf samples)
                 level = check.update_stats(
                     float(ptp[b, k]),
                     float(clipped[b, k]),

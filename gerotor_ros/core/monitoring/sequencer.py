@@ -49,11 +49,16 @@ class Gap:
 
 @dataclass(frozen=True)
 class Block:
-    """A checked block: ``data`` (n, channels) starts at stream sample ``index``."""
+    """A checked block: ``data`` (n, channels) starts at stream sample ``index``.
+
+    ``invalid`` names channels whose samples in this block were NaN/inf (set to 0 in
+    ``data``): their sensors are faulty there and nothing is computed from them.
+    """
 
     index: int
     stamp_ns: int
     data: NDArray[np.float32]
+    invalid: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -138,6 +143,7 @@ class BlockSequencer:
         self.last_rejection = ''
         self._held: deque[tuple[int, list[str], NDArray[np.float32]]] = deque()
         self._suspects: list[tuple[int, NDArray[np.float32] | int]] = []
+        self._invalid: dict[int, tuple[str, ...]] = {}  # stamp -> NaN channels of a block
 
     def add_info_json(self, text: str) -> list[Event]:
         """Parse a ``daq/info`` JSON text and apply it (see :meth:`add_info`)."""
@@ -189,17 +195,28 @@ class BlockSequencer:
         if not np.isfinite(data).all():
             finite = np.isfinite(data)
             bad = int(np.count_nonzero(~finite))
-            column_ok = np.asarray(finite.all(axis=0)).tolist()
-            channels = tuple(n for n, ok in zip(names, column_ok) if not ok)
-            # Dropped whole: the next block then opens a gap, and tracking restarts there.
-            return [
-                self._reject(
-                    'NaN/inf block',
-                    f'block at {stamp_ns} ns dropped: {bad} NaN/inf samples in '
-                    f'{", ".join(channels)}',
-                    channels,
-                )
-            ]
+            column_ok = np.asarray(finite.all(axis=0))
+            channels = tuple(n for n, ok in zip(names, column_ok.tolist()) if not ok)
+            if not column_ok.any():
+                # Dropped whole: the next block then opens a gap, and tracking restarts there.
+                return [
+                    self._reject(
+                        'NaN/inf block',
+                        f'block at {stamp_ns} ns dropped: {bad} NaN/inf samples in every channel',
+                        channels,
+                    )
+                ]
+            # One bad channel must not blind the others: its column is zeroed and named.
+            cleaned = data.copy()
+            cleaned[:, ~column_ok] = 0.0
+            self._invalid[stamp_ns] = channels
+            notice = self._reject(
+                'NaN/inf channel',
+                f'block at {stamp_ns} ns: {bad} NaN/inf samples in {", ".join(channels)} '
+                '(not analysed there; the other channels are)',
+                channels,
+            )
+            return [notice, *self.place(stamp_ns, cleaned)]
         return self.place(stamp_ns, data)
 
     def place(self, stamp_ns: int, data: NDArray[np.float32] | int) -> list[Event]:
@@ -242,6 +259,7 @@ class BlockSequencer:
         assert clock is not None
         index = clock.index_of(stamp_ns)
         if index < clock.next_index:
+            self._invalid.pop(stamp_ns, None)
             return [
                 self._reject(
                     'out-of-order block',
@@ -257,7 +275,7 @@ class BlockSequencer:
         clock.next_index = index + _length(data)
         self.blocks += 1
         if not isinstance(data, int):
-            events.append(Block(index, stamp_ns, data))
+            events.append(Block(index, stamp_ns, data, self._invalid.pop(stamp_ns, ())))
         return events
 
     def _confirm_jump(self) -> list[Event]:
@@ -276,6 +294,8 @@ class BlockSequencer:
 
     def _drop_suspects(self) -> list[Event]:
         held, self._suspects = self._suspects, []
+        for stamp_ns, _ in held:
+            self._invalid.pop(stamp_ns, None)
         return [
             self._reject(
                 'outlier stamp',
