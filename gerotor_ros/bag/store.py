@@ -7,7 +7,9 @@ its MCAP file up to the last complete record, with a warning.
 
 from __future__ import annotations
 
+import sqlite3
 import struct
+import time
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -89,6 +91,12 @@ class BagWriter:
         self._latched: set[str] = set()
         self._store = typestore()
         self._writer: Any = None
+        self.failed = ''
+        """Why writing stopped (empty while it goes on)."""
+        self.unwritten: dict[str, int] = {}
+        """Messages per topic that arrived while writing was impossible."""
+        self.resumed = 0
+        self._retry_at = 0.0
         self._next_part = len(bag_parts(self.base)) if append and self.base.exists() else 0
         self._open_part()
 
@@ -100,8 +108,16 @@ class BagWriter:
         self._next_part += 1
         if path.exists():
             raise BagError(f'bag {path} exists already; choose another output')
-        self._writer = Writer(path, version=8, storage_plugin=self.plugin)
-        self._writer.open()
+        from rosbags.rosbag2.errors import WriterError
+
+        try:
+            writer = Writer(path, version=8, storage_plugin=self.plugin)
+            writer.open()
+        except OSError as exc:
+            raise BagError(f'cannot create bag {path}: {exc.strerror or exc}') from None
+        except WriterError as exc:
+            raise BagError(f'cannot create bag {path}: {exc}') from None
+        self._writer = writer
         self.parts.append(path)
         self._connections: dict[str, Any] = {}
         self._bytes = 0
@@ -132,9 +148,52 @@ class BagWriter:
         return self._connections[topic]
 
     def write(self, topic: str, timestamp_ns: int, data: bytes | memoryview) -> None:
-        """Write one serialized message (CDR with its encapsulation header)."""
+        """Write one serialized message (CDR with its encapsulation header).
+
+        A storage error (disk full, a file size limit, the medium gone) does not raise:
+        writing stops (``failed`` says why), every message from then on is counted in
+        ``unwritten``, and a new part is tried every RETRY_S; when it opens, recording goes
+        on there (the latched messages first).
+        """
         if topic not in self._types:
             raise BagError(f'topic {topic} was not declared with add_topic')
+        if self.failed and not self._resume(timestamp_ns):
+            self.unwritten[topic] = self.unwritten.get(topic, 0) + 1
+            return
+        try:
+            self._write(topic, timestamp_ns, data)
+        except (OSError, sqlite3.Error) as exc:  # sqlite3: "database or disk is full"
+            self._fail(exc)
+            self.unwritten[topic] = self.unwritten.get(topic, 0) + 1
+
+    def _fail(self, exc: Exception) -> None:
+        why = getattr(exc, 'strerror', None) or str(exc)
+        self.failed = f'{why} writing {self.parts[-1] if self.parts else self.base}'
+        self._retry_at = time.monotonic() + RETRY_S
+        try:  # the part's summary may not fit either: then it is read as after a kill
+            if self._writer is not None:
+                self._writer.close()
+        except Exception:  # noqa: BLE001 (any failure of a writer that could not write)
+            pass
+        self._writer = None
+
+    def _resume(self, timestamp_ns: int) -> bool:
+        if time.monotonic() < self._retry_at:
+            return False
+        self._retry_at = time.monotonic() + RETRY_S
+        try:
+            self._open_part()
+            for msg in [m for t, m in self._last.items() if t in self._latched]:
+                self._writer.write(self._connection(msg.topic), timestamp_ns, msg.data)
+        except (OSError, sqlite3.Error, BagError):
+            self._writer = None
+            return False
+        self._first_ns = timestamp_ns
+        self.resumed += 1
+        self.failed = ''
+        return True
+
+    def _write(self, topic: str, timestamp_ns: int, data: bytes | memoryview) -> None:
         if self._first_ns is None:
             self._first_ns = timestamp_ns
         over_size = self.split_size and self._bytes >= self.split_size
@@ -160,11 +219,18 @@ class BagWriter:
     def close(self) -> None:
         """Finish the current part (writes metadata.yaml)."""
         if self._writer is not None:
-            self._writer.close()
+            try:
+                self._writer.close()
+            except (OSError, sqlite3.Error) as exc:
+                why = getattr(exc, 'strerror', None) or str(exc)
+                self.failed = f'{why} closing {self.parts[-1]}'
             self._writer = None
 
 
 SQLITE_COMMIT_BYTES = 2 * 2**20
+
+RETRY_S = 1.0
+"""After a storage error, how often a new part is tried (s)."""
 """A sqlite3 bag part is committed every this many bytes of messages (about a second of the
 rated stream, frames + truth + encoder): a hard kill loses at most that much."""
 
@@ -239,8 +305,6 @@ def _read_recovered_sqlite(part: Path, contents: BagContents) -> Iterator[RawMes
     Opening the database lets SQLite roll back the transaction the recorder had open (its
     journal), as any reader of the file would: what was committed stays.
     """
-    import sqlite3
-
     db = sorted(part.glob('*.db3'))[0]
     if not (part / 'metadata.yaml').exists():
         contents.problems.append(

@@ -16,7 +16,7 @@ from typing import Any
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from gerotor_ros.bag.errors import BagError
-from gerotor_ros.bag.store import BagWriter, frames_stamp_and_width
+from gerotor_ros.bag.store import RETRY_S, BagWriter, frames_stamp_and_width
 from gerotor_ros.core.errors import ParameterError
 from gerotor_ros.core.monitoring.sequencer import BlockSequencer, Gap, Rejected, Segment
 from gerotor_ros.ros import qos
@@ -134,6 +134,27 @@ class RecorderNode(GerotorNode):
         level, message, values = super().node_status()
         values.update(topics=len(self.subscribed), messages=sum(self.writer.counts.values()),
                       missed_frames=self.missed_frames, parts=len(self.writer.parts))  # fmt: skip
+        unwritten = sum(self.writer.unwritten.values())
+        values['unwritten'] = unwritten
+        if self.writer.failed:
+            # Disk full or the medium gone: said loudly, and counted, never silent.
+            return (
+                'ERROR',
+                (
+                    f'not recording: {self.writer.failed}; {unwritten} messages not written '
+                    f'(a new part is tried every {RETRY_S:g} s)'
+                ),
+                values,
+            )
+        if unwritten:
+            return (
+                'WARN',
+                (
+                    f'recording again (part {len(self.writer.parts)}) after a storage error: '
+                    f'{unwritten} messages were not written'
+                ),
+                values,
+            )
         return level, message, values
 
     def destroy_node(self) -> None:
@@ -144,8 +165,10 @@ class RecorderNode(GerotorNode):
         self.writer.close()
         counts = ', '.join(f'{t} {n}' for t, n in sorted(self.writer.counts.items()))
         # The ROS context may already be shut down (SIGINT): print rather than log.
+        unwritten = ', '.join(f'{t} {n}' for t, n in sorted(self.writer.unwritten.items()))
         print(
-            f'bag {self.writer.base} closed: {counts}; missed blocks {self.missed_frames}',
+            f'bag {self.writer.base} closed: {counts}; missed blocks {self.missed_frames}'
+            + (f'; NOT WRITTEN (storage error): {unwritten}' if unwritten else ''),
             file=sys.stderr,
         )
         super().destroy_node()
