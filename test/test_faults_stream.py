@@ -143,3 +143,38 @@ def test_a_channel_that_comes_back_is_analysed_again_and_the_band_levels_of_the_
     assert [f for f in _of(result.frames, 'accel_x') if f[0] + frame_ns <= t_back] == done
     assert len(done) == 9  # three of them (1.92-2.88 s) completed during the spell
     assert any(stamp >= t_back for stamp, _ in _of(result.frames, 'accel_x'))
+
+
+def test_one_absurd_stamp_live_is_an_outlier_and_every_later_block_is_analysed(launch, ros_client):
+    import numpy as np
+    from sensor_msgs.msg import JointState, PointCloud2
+    from std_msgs.msg import String
+
+    from gerotor_ros.ros import qos
+    from gerotor_ros.ros.frames import frames_message
+
+    node = launch('band_rms', '-p', 'frame_duration_s:=0.02', '-p', 'update_period_s:=0.02')
+    values: list = []
+    ros_client.node.create_subscription(
+        JointState, '/gerotor/band_rms/accel_x', values.append, qos.STREAM
+    )
+    info_pub = ros_client.node.create_publisher(String, '/gerotor/daq/info', qos.LATCHED)
+    frames_pub = ros_client.node.create_publisher(PointCloud2, '/gerotor/daq/frames', qos.FRAMES)
+    info_pub.publish(String(data=_info(51200.0)))
+    assert ros_client.spin_until(lambda: frames_pub.get_subscription_count() > 0), node.stderr
+    ros_client.spin_for(0.3)
+    rng = np.random.default_rng(0)
+    t0 = 1_700_000_000 * 10**9
+    period = round(1024 * 1e9 / 51200.0)
+    stamps = [t0 + k * period for k in range(10)]
+    stamps += [(2**31 - 1) * 10**9]  # one block from a driver whose clock glitched
+    stamps += [t0 + k * period for k in range(10, 20)]
+    for stamp in stamps:
+        block = rng.standard_normal((1024, 2)).astype(np.float32)
+        frames_pub.publish(frames_message(block, ['accel_x', 'tach'], stamp, 'daq'))
+        ros_client.spin_for(0.005)
+    # One frame per block: all 20 good blocks analysed, the outlier alone dropped.
+    assert ros_client.spin_until(lambda: len(values) >= 20, timeout=10.0), node.stderr
+    ros_client.spin_for(0.3)
+    assert len(values) == 20
+    node.assert_alive()
