@@ -178,3 +178,46 @@ def test_one_absurd_stamp_live_is_an_outlier_and_every_later_block_is_analysed(l
     ros_client.spin_for(0.3)
     assert len(values) == 20
     node.assert_alive()
+
+
+def _doc(**change):
+    doc = json.loads(_info(51200.0))
+    for key, value in change.items():
+        if value is None:
+            doc.pop(key)
+        else:
+            doc[key] = value
+    return json.dumps(doc)
+
+
+BAD_INFOS = [
+    pytest.param(_doc(sample_rate_hz=0), 'sample_rate_hz must be a number', id='rate-zero'),
+    pytest.param(_doc(sample_rate_hz=-51200), 'sample_rate_hz must be a number', id='rate-negative'),
+    pytest.param(_doc(sample_rate_hz='51200'), 'sample_rate_hz must be a number', id='rate-string'),
+    pytest.param(_doc(sample_rate_hz=True), 'sample_rate_hz must be a number', id='rate-bool'),
+    pytest.param(_doc(block_size=0), 'block_size must be an integer', id='block-zero'),
+    pytest.param(_doc(block_size=2**21), 'block_size must be an integer', id='block-huge'),
+    pytest.param(_doc(block_size=1024.5), 'block_size must be an integer', id='block-float'),
+    pytest.param(_doc(channels=[]), 'channels must be a non-empty list', id='no-channels'),
+    pytest.param(_doc(channels=[{'name': 'a'}]), 'needs name and unit', id='channel-no-unit'),
+    pytest.param(
+        _doc(channels=[{'name': 'a', 'unit': 'V'}, {'name': 'a', 'unit': 'V'}]), 'repeat',
+        id='channel-twice',
+    ),
+    pytest.param(_doc(channels=[{'name': 'a b', 'unit': 'V'}]), "'a b'", id='channel-space'),
+    pytest.param(_doc(source='teleport'), 'source', id='unknown-source'),
+    pytest.param(_doc(source=None), 'lacks source', id='no-source'),
+    pytest.param('{"sample_rate_hz": 51200', 'not valid JSON', id='not-json'),
+    pytest.param('[51200, 1024]', 'must be a JSON object', id='json-array'),
+]  # fmt: skip
+
+
+@pytest.mark.parametrize(('text', 'reason'), BAD_INFOS)
+def test_an_invalid_stream_description_is_refused_whole_with_its_reason(text, reason):
+    from gerotor_ros.core.monitoring.sequencer import BlockSequencer, Rejected
+
+    seq = BlockSequencer()
+    (event,) = seq.add_info_json(text)
+    assert isinstance(event, Rejected) and event.kind == 'bad daq/info'
+    assert reason in event.reason, event.reason
+    assert seq.info is None  # nothing of it is used
