@@ -8,6 +8,7 @@ import time
 
 import pytest
 from conftest import BIN
+from proctools import domain_processes
 
 
 @pytest.mark.parametrize('composed', [False, True], ids=['processes', 'composed'])
@@ -70,22 +71,12 @@ def _finish(proc: subprocess.Popen, lines: list[str]) -> str:
 
 
 def _processes_in_domain(domain: str) -> list[str]:
-    """Return the command lines of live processes started with this test's ROS_DOMAIN_ID."""
-    import os
-    from pathlib import Path
-
-    found = []
-    for proc in Path('/proc').iterdir():
-        if not proc.name.isdigit() or int(proc.name) == os.getpid():
-            continue
-        try:
-            env = (proc / 'environ').read_bytes().split(b'\0')
-            cmd = (proc / 'cmdline').read_bytes().replace(b'\0', b' ').decode()
-        except OSError:
-            continue
-        if f'ROS_DOMAIN_ID={domain}'.encode() in env and '/bin/' in cmd:
-            found.append(cmd)
-    return found
+    """Return the command lines of live node processes started with this test's domain."""
+    return [
+        b' '.join(argv).decode(errors='replace')
+        for _, argv in domain_processes(domain)
+        if any(b'/bin/' in a for a in argv[:2])
+    ]
 
 
 def test_ctrl_c_during_start_up_stops_everything_too(ros_env, tmp_path):

@@ -10,28 +10,12 @@ import os
 import signal
 import subprocess
 import time
-from pathlib import Path
 
 from conftest import BIN
+from proctools import node_pid
 
 from gerotor_ros.bag.info import bag_info
 from gerotor_ros.bag.store import bag_parts
-
-
-def _pid_of(node: str, domain: str) -> int | None:
-    for proc in Path('/proc').iterdir():
-        if not proc.name.isdigit():
-            continue
-        try:
-            env = (proc / 'environ').read_bytes().split(b'\0')
-            argv = (proc / 'cmdline').read_bytes().split(b'\0')
-        except OSError:
-            continue
-        # A console script runs as "python .venv/bin/<node> ...".
-        script = f'/bin/{node}'.encode()
-        if f'ROS_DOMAIN_ID={domain}'.encode() in env and any(a.endswith(script) for a in argv[:2]):
-            return int(proc.name)
-    return None
 
 
 def _up_and_kill(ros_env, tmp_path, node: str, *extra: str) -> tuple[int, str]:
@@ -49,7 +33,7 @@ def _up_and_kill(ros_env, tmp_path, node: str, *extra: str) -> tuple[int, str]:
         if '700 rpm' in line:
             break
     time.sleep(1.0)
-    pid = _pid_of(node, ros_env['ROS_DOMAIN_ID'])
+    pid = node_pid(node, ros_env['ROS_DOMAIN_ID'])
     assert pid is not None, ''.join(lines)
     os.kill(pid, signal.SIGKILL)
     try:

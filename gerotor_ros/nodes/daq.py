@@ -34,6 +34,10 @@ from gerotor_ros.specs import DAQ_SPECS
 SPECS = DAQ_SPECS
 
 
+DAQ_PATIENCE_S = 0.5
+"""How long the DAQ node waits for subscribers that do not keep up before it drops a block."""
+
+
 class DaqNode(GerotorNode):
     """Adapter: a source's blocks -> daq/frames."""
 
@@ -80,7 +84,14 @@ class DaqNode(GerotorNode):
 
     def _publish(self, block: np.ndarray) -> None:
         stamp = self.t0_ns + round(self.index * 1e9 / self.fs)
-        self.frames_pub.publish(frames_message(block, self.names, stamp, self.params['frame_id']))
+        # A DAQ cannot wait long (its own buffer fills): a block that no subscriber can take
+        # within DAQ_PATIENCE_S is dropped, counted and reported, and the stream goes on.
+        self.publish_paced(
+            self.frames_pub,
+            frames_message(block, self.names, stamp, self.params['frame_id']),
+            f'block at {stamp} ns',
+            DAQ_PATIENCE_S,
+        )
         self.index += block.shape[0]
 
     def _tick(self) -> None:

@@ -28,6 +28,10 @@ from gerotor_ros.topics import LATCHED_TOPICS
 SPECS = PLAYER_SPECS
 
 
+PLAYER_PATIENCE_S = 30.0
+"""How long the player waits for a subscriber that does not keep up before it drops."""
+
+
 class PlayerNode(GerotorNode):
     """Adapter: :func:`read_messages` -> serialized publish, paced on the steady clock."""
 
@@ -122,7 +126,10 @@ class PlayerNode(GerotorNode):
             if time.monotonic() - self._wall_t0 < due:
                 self._pending = msg
                 return
-            self._publisher(msg).publish(bytes(msg.data))
+            # A bag can wait for a subscriber that lags; nothing of it is dropped.
+            self.publish_paced(
+                self._publisher(msg), bytes(msg.data), f'{msg.topic} message', PLAYER_PATIENCE_S
+            )
             self.played += 1
             if self.clock_pub is not None:
                 self.clock_pub.publish(ClockMsg(clock=ns_to_stamp(msg.timestamp_ns)))

@@ -62,6 +62,10 @@ def build_rig(values: dict[str, Any]) -> SimulatedRig:
     )
 
 
+SOURCE_PATIENCE_S = 30.0
+"""How long the simulator waits for a subscriber that does not keep up before it drops."""
+
+
 class SimRigNode(GerotorNode):
     """Adapter: :class:`SimulatedRig` blocks -> daq/frames, encoder and truth messages."""
 
@@ -139,12 +143,22 @@ class SimRigNode(GerotorNode):
         block = self.rig.next_block()
         stamp_ns = self.t0_ns + round(index * 1e9 / self.fs)
         frame_id = self.params['frame_id']
-        self.frames_pub.publish(
-            frames_message(block.samples, self.rig.chain.channels, stamp_ns, frame_id)
+        # A simulator can wait: with a slow reliable subscriber (a recorder at 10x) it slows
+        # down instead of losing blocks.
+        self.publish_paced(
+            self.frames_pub,
+            frames_message(block.samples, self.rig.chain.channels, stamp_ns, frame_id),
+            f'block at {stamp_ns} ns',
+            SOURCE_PATIENCE_S,
         )
         if self.params['publish_truth']:
             truth = np.column_stack([block.truth[k] for k in TRUTH_CHANNELS])
-            self.truth_pub.publish(frames_message(truth, TRUTH_CHANNELS, stamp_ns, frame_id))
+            self.publish_paced(
+                self.truth_pub,
+                frames_message(truth, TRUTH_CHANNELS, stamp_ns, frame_id),
+                f'truth at {stamp_ns} ns',
+                SOURCE_PATIENCE_S,
+            )
         p = self.rig.model
         ratios = (1.0, p.teeth_input / p.teeth_idler, p.teeth_input / p.teeth_output)
         for k in range(-index % self.encoder_step, block.samples.shape[0], self.encoder_step):
@@ -159,7 +173,7 @@ class SimRigNode(GerotorNode):
             ]
             omega = float(block.truth['omega1_rad_s'][k])
             msg.velocity = [omega * r for r in ratios]
-            self.encoder_pub.publish(msg)
+            self.publish_paced(self.encoder_pub, msg, 'encoder reading', SOURCE_PATIENCE_S)
 
     def node_status(self) -> tuple[str, str, dict[str, Any]]:
         level, message, values = super().node_status()
@@ -167,6 +181,7 @@ class SimRigNode(GerotorNode):
         values.update(
             simulated_s=t,
             blocks=self.rig.blocks,
+            publish_waits=self.publish_waits,
             input_speed_rpm=float(self.rig.profile.speed_rpm(t)),
         )
         return level, message, values

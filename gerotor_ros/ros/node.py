@@ -59,6 +59,7 @@ class GerotorNode(Node):
         super().__init__(name, namespace=kwargs.pop('namespace', None) or '/gerotor', **kwargs)
         self.params: dict[str, Any] = declare_params(self, self.SPECS, self.on_params_changed)
         self.errors = 0
+        self.publish_waits = 0  # publishes retried because a subscriber lagged
         self.error_kinds: dict[str, int] = {}
         self.last_error = ''
         self._diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', qos.EVENTS)
@@ -75,6 +76,33 @@ class GerotorNode(Node):
     def on_params_changed(self, changed: dict[str, Any]) -> None:
         """Apply changed run-time parameters; the default stores them."""
         self.params.update(changed)
+
+    def publish_paced(self, publisher: Any, msg: Any, what: str, patience_s: float) -> bool:
+        """Publish ``msg``; while a reliable subscriber's queue is full, wait for it.
+
+        Fast DDS refuses a sample ("cannot publish data") when a reliable subscriber has
+        not acknowledged the publisher's whole history: a recorder or a monitor that cannot
+        keep up. A source that can wait (the simulator, the player) passes a long
+        ``patience_s`` and so slows to what its subscribers take, losing nothing; a DAQ
+        passes a short one. Past it the message is dropped, counted and reported. Returns
+        whether it was published.
+        """
+        deadline = time.monotonic() + patience_s
+        while True:
+            try:
+                publisher.publish(msg)
+                return True
+            except _rclpy.RCLError as exc:
+                if not self.context.ok():
+                    raise  # shutting down: the caller's stop, not a slow subscriber
+                if time.monotonic() >= deadline:
+                    self.report_error(
+                        f'{what} not published: the subscribers do not keep up ({exc})',
+                        'publish failed',
+                    )
+                    return False
+                self.publish_waits += 1
+                time.sleep(PUBLISH_RETRY_S)
 
     def report_error(self, what: str, kind: str = 'bad input') -> None:
         """Count and log (throttled) one dropped input of ``kind``; the node keeps running."""
@@ -122,6 +150,9 @@ class GerotorNode(Node):
         statuses = [self.status(f'gerotor/{self.get_name()}', level, message, values)]
         self.publish_statuses(statuses + self.extra_statuses())
 
+
+PUBLISH_RETRY_S = 0.005
+"""Wait between attempts to publish to subscribers whose queues are full (s)."""
 
 LINGER_S = 0.3
 """How long a finished node stays on the graph: its last messages still go out (the middleware

@@ -1,0 +1,31 @@
+"""The processes a test (or a bench) started, found by their ROS_DOMAIN_ID in /proc."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+
+def domain_processes(domain: str) -> list[tuple[int, list[bytes]]]:
+    """Return (pid, argv) of every live process started with ``ROS_DOMAIN_ID=domain``."""
+    found = []
+    for proc in Path('/proc').iterdir():
+        if not proc.name.isdigit() or int(proc.name) == os.getpid():
+            continue
+        try:
+            env = (proc / 'environ').read_bytes().split(b'\0')
+            argv = (proc / 'cmdline').read_bytes().split(b'\0')
+        except OSError:
+            continue
+        if f'ROS_DOMAIN_ID={domain}'.encode() in env:
+            found.append((int(proc.name), argv))
+    return found
+
+
+def node_pid(node: str, domain: str) -> int | None:
+    """Return the pid of console script ``node`` (run as ``python .venv/bin/<node>``)."""
+    script = f'/bin/{node}'.encode()
+    for pid, argv in domain_processes(domain):
+        if any(a.endswith(script) for a in argv[:2]):
+            return pid
+    return None
