@@ -82,6 +82,9 @@ def test_a_full_disk_stops_writing_loudly_keeps_the_node_and_recording_resumes_i
     assert len(bag_parts(bag)) == 2
     info = bag_info(bag)
     frames = info['topics']['/gerotor/daq/frames']['count']
-    assert 200 <= frames < 450, info  # 9 s at 50 blocks/s, less the outage
-    assert info['gaps'], info  # the outage is a gap, not silently joined
+    # 9 s at 50 blocks/s: what is not in the bag (the outage, the cut part's unfinished
+    # chunk) is its gap, never silently joined.
+    missing = sum(g['missing_blocks'] for g in info['gaps'])
+    assert info['gaps'] and frames > 50, info
+    assert frames + missing == 450, info
     assert info['stream'] is not None  # the new part starts with daq/info again

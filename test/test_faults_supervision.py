@@ -63,9 +63,11 @@ def test_a_killed_recorder_goes_on_in_a_new_part_of_the_same_bag(ros_env, tmp_pa
     assert len(parts) == 2
     info = bag_info(tmp_path / 'bag')
     frames = info['topics']['/gerotor/daq/frames']['count']
-    # Lost: what the kill cut short and the restart (0.5 s back-off + start-up) at 50 blocks/s.
-    assert 300 <= frames < 400, info
-    assert info['gaps'], info  # the hole is a gap of the bag, not silently joined
+    # Lost: what the kill cut short (the unfinished MCAP chunk) and the restart (0.5 s
+    # back-off + start-up); nothing silently: every block not in the bag is in its gap.
+    missing = sum(g['missing_blocks'] for g in info['gaps'])
+    assert info['gaps'] and frames > 100, info
+    assert frames + missing == 400, info
 
 
 def test_without_restart_a_killed_node_stops_the_graph_and_the_exit_code_says_so(
