@@ -167,8 +167,7 @@ class BagWriter:
             self.unwritten[topic] = self.unwritten.get(topic, 0) + 1
 
     def _fail(self, exc: Exception) -> None:
-        why = getattr(exc, 'strerror', None) or str(exc)
-        self.failed = f'{why} writing {self.parts[-1] if self.parts else self.base}'
+        self.failed = f'{_why(exc)} writing {self.parts[-1] if self.parts else self.base}'
         self._retry_at = time.monotonic() + RETRY_S
         try:  # the part's summary may not fit either: then it is read as after a kill
             if self._writer is not None:
@@ -222,12 +221,17 @@ class BagWriter:
             try:
                 self._writer.close()
             except (OSError, sqlite3.Error) as exc:
-                why = getattr(exc, 'strerror', None) or str(exc)
-                self.failed = f'{why} closing {self.parts[-1]}'
+                self.failed = f'{_why(exc)} closing {self.parts[-1]}'
             self._writer = None
 
 
 SQLITE_COMMIT_BYTES = 2 * 2**20
+
+
+def _why(exc: Exception) -> str:
+    """Return the OS's words for a storage error ("No space left on device"), else the text."""
+    return getattr(exc, 'strerror', None) or str(exc)
+
 
 RETRY_S = 1.0
 """After a storage error, how often a new part is tried (s)."""

@@ -180,8 +180,8 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: Sequence[str] | Non
     argv = list(args) if args is not None else sys.argv
     try:
         # rcl parses the params files in init and fails with a traceback; read them first.
-        check_params_files(argv, '')
-        rclpy.init(args=list(args) if args is not None else None)
+        check_params_files(argv)
+        rclpy.init(args=argv)
     except ParameterError as exc:
         print(f'error: {exc}', file=sys.stderr)
         return 2

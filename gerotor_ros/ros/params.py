@@ -44,7 +44,7 @@ HOSTED_NAMES: set[str] = set()
 """Parameter names of every node in this process (set by ``run_nodes``)."""
 
 
-def check_params_files(argv: Sequence[str], node_name: str) -> None:
+def check_params_files(argv: Sequence[str]) -> None:
     """Check every ``--params-file`` of the command line as the node's own reading would.
 
     rclpy silently skips a section whose key matches no node (``band_rms:`` instead of
@@ -60,7 +60,7 @@ def check_params_files(argv: Sequence[str], node_name: str) -> None:
 
     files = [argv[i + 1] for i, a in enumerate(argv[:-1]) if a == '--params-file']
     for path in files:
-        load_params_file(path, node_name, NODE_SPECS)
+        load_params_file(path, '', NODE_SPECS)  # the sections' keys only, for every node
 
 
 def descriptor(spec: ParamSpec) -> ParameterDescriptor:
