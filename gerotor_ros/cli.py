@@ -150,10 +150,7 @@ def _cmd_bag_import(args: argparse.Namespace) -> int:
 
 
 def _cmd_replay(args: argparse.Namespace) -> int:
-    from gerotor_ros.bag.model_compare import operating_point, simulate
-    from gerotor_ros.bag.replay import replay_bag
-    from gerotor_ros.bag.report import build_report, write_report
-    from gerotor_ros.specs import MonitoringParams
+    from gerotor_ros.bag.report import replay_and_report
 
     start = time.monotonic()
 
@@ -166,10 +163,81 @@ def _cmd_replay(args: argparse.Namespace) -> int:
             flush=True,
         )
 
-    bag = Path(args.bag)
     if args.jobs < 1:
         print(f'error: --jobs must be at least 1, got {args.jobs}', file=sys.stderr)
         return 2
+    params = _monitoring_params(args)
+    out = Path(args.out)
+    if not _writable_dir(out):
+        return 2
+    document, _, page = replay_and_report(
+        Path(args.bag),
+        out,
+        params,
+        args.model_seconds,
+        args.jobs,
+        progress,
+        note=lambda text: print(f'\n{text}', file=sys.stderr),
+    )
+    print(file=sys.stderr)
+    for problem in document['problems']:
+        print(f'warning: {problem}', file=sys.stderr)
+    print(f'report: {page} (+ report.json, spectra.png, tsa.png, timeline.png)')
+    return 0
+
+
+def _cmd_fleet(args: argparse.Namespace) -> int:
+    from gerotor_ros.fleet.bags import find_bags
+    from gerotor_ros.fleet.run import FleetSettings, run_fleet
+
+    if args.window_s <= 0 or args.workers < 0 or args.model_seconds < 0:
+        print(
+            'gerotor: error: --window-s must be > 0, --workers and --model-seconds >= 0',
+            file=sys.stderr,
+        )
+        return 2
+    if args.id_from:
+        import re
+
+        try:
+            re.compile(args.id_from)
+        except re.error as exc:
+            print(f'gerotor: error: --id-from {args.id_from!r}: {exc}', file=sys.stderr)
+            return 2
+    bags = find_bags(args.bags, recursive=args.recursive)
+    out = Path(args.out)
+    if not _writable_dir(out):
+        return 2
+    settings = FleetSettings(
+        out=str(out.resolve()),
+        params=_monitoring_params(args),
+        model_seconds=args.model_seconds,
+        window_s=args.window_s,
+        id_from=args.id_from,
+    )
+    print(f'fleet: {len(bags)} bags', file=sys.stderr)
+    run = run_fleet(
+        bags,
+        settings,
+        scheduler=args.scheduler,
+        scheduler_file=args.scheduler_file,
+        workers=args.workers,
+        force=args.force,
+        progress=lambda text: print(text, file=sys.stderr, flush=True),
+    )
+    print(
+        f'fleet: {run.count("done")} replayed, {run.count("current")} current, '
+        f'{run.count("failed")} failed; {run.rows} rows in {run.table} (+ fleet.csv); '
+        f'page {run.page}'
+    )
+    # 0: every bag has a report; 1: some failed (listed in fleet.json and fleet.html).
+    return 1 if run.count('failed') else 0
+
+
+def _monitoring_params(args: argparse.Namespace) -> Any:
+    """Return the monitors' parameters of replay-like commands (files, then options)."""
+    from gerotor_ros.specs import MonitoringParams
+
     params = MonitoringParams.from_files(args.params_file or [])
     if args.baseline:
         params = params.with_detector(baseline_file=str(Path(args.baseline).resolve()))
@@ -177,39 +245,23 @@ def _cmd_replay(args: argparse.Namespace) -> int:
         params = params.with_tsa(speed_rpm=args.speed_rpm)
     if args.angle_source is not None:
         params = params.with_tsa(angle_source=args.angle_source)
-    out = Path(args.out)
+    return params
+
+
+def _writable_dir(out: Path) -> bool:
+    """Create ``out`` and check it takes files, before a long run (error printed if not)."""
     if out.exists() and not out.is_dir():
         print(f'gerotor: error: --out {out} exists and is not a directory', file=sys.stderr)
-        return 2
-    try:  # before the replay runs, not after it
+        return False
+    try:
         out.mkdir(parents=True, exist_ok=True)
         probe = out / '.gerotor-write-test'
         probe.write_bytes(b'')
         probe.unlink()
     except OSError as exc:
         print(f'gerotor: error: --out {out}: {exc.strerror or exc}', file=sys.stderr)
-        return 2
-    measured, contents = replay_bag(bag, progress, jobs=args.jobs, params=params)
-    print(file=sys.stderr)
-    op = operating_point(measured)
-    model = None
-    if op['input_speed_rpm'] is None:
-        measured.problems.append(
-            f'no shaft speed ({measured.angle.get("source", "no")} angle source): no order '
-            'analysis, no model comparison; give --speed-rpm or the gear train'
-        )
-    elif args.model_seconds > 0:
-        print(
-            f'model at {op["input_speed_rpm"]:.0f} rpm for {args.model_seconds:g} s...',
-            file=sys.stderr,
-        )
-        model = simulate(measured.info, op['input_speed_rpm'], args.model_seconds, params)
-    document = build_report(bag, measured, contents, op, model, args.model_seconds)
-    page = write_report(document, measured, model, out)
-    for problem in document['problems']:
-        print(f'warning: {problem}', file=sys.stderr)
-    print(f'report: {page} (+ report.json, spectra.png, tsa.png, timeline.png)')
-    return 0
+        return False
+    return True
 
 
 def _cmd_baseline(args: argparse.Namespace) -> int:
@@ -360,28 +412,68 @@ def build_parser() -> argparse.ArgumentParser:
     replay.add_argument(
         '--model-seconds', type=float, default=4.0, help='simulated seconds (0 = no model)'
     )
-    replay.add_argument(
-        '--params-file',
-        action='append',
-        metavar='YAML',
-        help='ROS 2 parameter file of the monitors (/**/tsa:, /**/band_rms:, /**/detector:); '
-        'repeatable, later files win, as for the nodes',
+
+    fleet = sub.add_parser(
+        'fleet', help='replay many bags on Dask (local or a cluster): one table, trends'
     )
-    replay.add_argument(
-        '--baseline',
-        metavar='FILE',
-        help='healthy levels from gerotor baseline (relative thresholds)',
+    fleet.add_argument(
+        'bags', nargs='+', metavar='BAG', help='bag directories, directories of bags or globs'
     )
-    replay.add_argument(
-        '--speed-rpm',
-        type=float,
-        help='constant input speed of a recording without tach or encoder (rpm)',
+    fleet.add_argument('--out', required=True, help='fleet directory (table, page, bags/)')
+    fleet.add_argument(
+        '--recursive', action='store_true', help='search directories (and ** globs) for bags'
     )
-    replay.add_argument(
-        '--angle-source',
-        choices=['auto', 'tach', 'encoder', 'constant', 'tacholess'],
-        help='where the shaft angle comes from (default: the tsa parameter, auto)',
+    cluster = fleet.add_mutually_exclusive_group()
+    cluster.add_argument(
+        '--scheduler',
+        default='',
+        metavar='ADDRESS',
+        help='existing Dask scheduler, tcp://HOST:8786',
     )
+    cluster.add_argument(
+        '--scheduler-file', default='', metavar='FILE', help="an existing scheduler's file"
+    )
+    fleet.add_argument(
+        '--workers', type=int, default=0,
+        help='processes of the local cluster (default: one per core)',
+    )  # fmt: skip
+    fleet.add_argument(
+        '--window-s', type=float, default=10.0, help='analysis window of the table (s, 10)'
+    )
+    fleet.add_argument(
+        '--id-from', default='', metavar='REGEX',
+        help='pump id from the bag path: named groups pump and rig, or the first group',
+    )  # fmt: skip
+    fleet.add_argument(
+        '--force', action='store_true', help='replay every bag, even those whose report is current'
+    )
+    fleet.add_argument(
+        '--model-seconds', type=float, default=4.0, help='simulated seconds per bag (0 = no model)'
+    )
+    for options in (replay, fleet):
+        options.add_argument(
+            '--params-file',
+            action='append',
+            metavar='YAML',
+            help='ROS 2 parameter file of the monitors (/**/tsa:, /**/band_rms:, /**/detector:); '
+            'repeatable, later files win, as for the nodes',
+        )
+        options.add_argument(
+            '--baseline',
+            metavar='FILE',
+            help='healthy levels from gerotor baseline (relative thresholds)',
+        )
+        options.add_argument(
+            '--speed-rpm',
+            type=float,
+            help='constant input speed of a recording without tach or encoder (rpm)',
+        )
+        options.add_argument(
+            '--angle-source',
+            choices=['auto', 'tach', 'encoder', 'constant', 'tacholess'],
+            help='where the shaft angle comes from (default: the tsa parameter, auto)',
+        )
+    fleet.set_defaults(func=_cmd_fleet)
 
     baseline = sub.add_parser(
         'baseline', help='learn healthy levels per speed band from healthy bags'

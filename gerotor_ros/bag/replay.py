@@ -104,6 +104,7 @@ def replay_bag(
     keep_frames: bool = False,
     jobs: int = 1,
     params: MonitoringParams | None = None,
+    window_s: float = 0.0,
 ) -> tuple[PipelineResult, BagContents]:
     """Run the monitors' pipeline on a bag; return its result and what the bag held.
 
@@ -121,6 +122,8 @@ def replay_bag(
         shaft angle itself; the channels are independent given it): the same results.
     params : MonitoringParams, optional
         The monitors' parameters (default: the nodes' defaults).
+    window_s : float
+        Also summarise the frames per window of this length (s; ``result.windows``).
 
     Raises
     ------
@@ -130,8 +133,8 @@ def replay_bag(
     params = params if params is not None else MonitoringParams()
     jobs = max(1, jobs)
     if jobs > 1:
-        return _replay_parallel(bag, progress, keep_frames, jobs, params)
-    return _replay_part(bag, progress, keep_frames, (0, 1), params)
+        return _replay_parallel(bag, progress, keep_frames, jobs, params, window_s)
+    return _replay_part(bag, progress, keep_frames, (0, 1), params, window_s)
 
 
 def _replay_part(
@@ -140,11 +143,14 @@ def _replay_part(
     keep_frames: bool,
     part: tuple[int, int],
     params: MonitoringParams,
+    window_s: float = 0.0,
 ) -> tuple[PipelineResult, BagContents]:
     """Replay the channels of ``part`` (see :func:`part_channels`)."""
     contents = BagContents()
     encoders = ENCODER_TOPIC in topic_types(bag)
-    pipe = MonitoringPipeline(params, keep_frames, part, encoder_available=encoders)
+    pipe = MonitoringPipeline(
+        params, keep_frames, part, encoder_available=encoders, window_s=window_s
+    )
     dispatcher = BagDispatcher(pipe, contents)
     reported = 0
     for msg in read_messages(bag, contents=contents):
@@ -168,6 +174,7 @@ def _replay_parallel(
     keep_frames: bool,
     jobs: int,
     params: MonitoringParams,
+    window_s: float,
 ) -> tuple[PipelineResult, BagContents]:
     """Replay part 0 here (with the progress) and parts 1.. in worker processes; merge."""
     import multiprocessing
@@ -178,15 +185,15 @@ def _replay_parallel(
     if info is not None:
         jobs = min(jobs, max(1, len(analysed_channels(params, info))))
     if jobs == 1:
-        return _replay_part(bag, progress, keep_frames, (0, 1), params)
+        return _replay_part(bag, progress, keep_frames, (0, 1), params, window_s)
     # spawn: a clean interpreter per worker (no state forked from the caller).
     context = multiprocessing.get_context('spawn')
     with ProcessPoolExecutor(jobs - 1, mp_context=context) as pool:
         others = [
-            pool.submit(_replay_part, bag, None, keep_frames, (k, jobs), params)
+            pool.submit(_replay_part, bag, None, keep_frames, (k, jobs), params, window_s)
             for k in range(1, jobs)
         ]
-        result, contents = _replay_part(bag, progress, keep_frames, (0, jobs), params)
+        result, contents = _replay_part(bag, progress, keep_frames, (0, jobs), params, window_s)
         parts = [f.result() for f in others]
     order = result.info.channel_names
     channels = dict(result.channels)
@@ -195,6 +202,9 @@ def _replay_parallel(
         channels.update(other.channels)
         frames.extend(other.frames)
         band_frames.extend(other.band_frames)
+        for k, per_channel in other.windows.items():
+            result.windows.setdefault(k, {}).update(per_channel)
+    result.windows = {k: result.windows[k] for k in sorted(result.windows)}
     result.channels = {n: channels[n] for n in order if n in channels}
     # Frames in stream order, channels in daq/info order within a frame start.
     result.frames = sorted(frames, key=lambda f: (f[1], order.index(f[0])))

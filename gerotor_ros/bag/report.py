@@ -6,13 +6,16 @@ import base64
 import html
 import json
 import math
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from gerotor_ros.bag.replay import ProgressCallback, replay_bag
 from gerotor_ros.bag.store import BagContents
 from gerotor_ros.core.monitoring.pipeline import PipelineResult
+from gerotor_ros.specs import MonitoringParams
 
 SCHEMA_VERSION = 1
 COMPARED = ('rms_overall', 'rms0', 'rms1', 'rms2', 'mesh_h1', 'mesh_h2', 'mesh_h3', 'dba')
@@ -230,3 +233,62 @@ td,th{{border:1px solid #ccc;padding:3px 8px}}img{{max-width:100%}}</style></hea
     path = out / 'report.html'
     path.write_text(page)
     return path
+
+
+def replay_and_report(
+    bag: Path,
+    out: Path,
+    params: MonitoringParams,
+    model_seconds: float = 4.0,
+    jobs: int = 1,
+    progress: ProgressCallback | None = None,
+    window_s: float = 0.0,
+    note: Callable[[str], None] | None = None,
+) -> tuple[dict[str, Any], PipelineResult, Path]:
+    """Replay a bag, run the model at its operating point and write the report into ``out``.
+
+    What ``gerotor replay`` does and ``gerotor fleet`` does per bag.
+
+    Parameters
+    ----------
+    bag, out : Path
+        The bag, and the report directory (created).
+    params : MonitoringParams
+        The monitors' parameters.
+    model_seconds : float
+        Simulated seconds at the measured operating point (s; 0 = no model run).
+    jobs : int
+        Processes analysing the channels (:func:`~gerotor_ros.bag.replay.replay_bag`).
+    progress : callable, optional
+        Replay progress, as for :func:`~gerotor_ros.bag.replay.replay_bag`.
+    window_s : float
+        Also summarise the frames per window of this length (s; ``result.windows``).
+    note : callable, optional
+        Called with a line of text before the model runs.
+
+    Returns
+    -------
+    document : dict
+        report.json.
+    measured : PipelineResult
+        The replay's result.
+    page : Path
+        report.html.
+    """
+    from gerotor_ros.bag.model_compare import operating_point, simulate
+
+    measured, contents = replay_bag(bag, progress, jobs=jobs, params=params, window_s=window_s)
+    op = operating_point(measured)
+    model = None
+    if op['input_speed_rpm'] is None:
+        measured.problems.append(
+            f'no shaft speed ({measured.angle.get("source", "no")} angle source): no order '
+            'analysis, no model comparison; give --speed-rpm or the gear train'
+        )
+    elif model_seconds > 0:
+        if note is not None:
+            note(f'model at {op["input_speed_rpm"]:.0f} rpm for {model_seconds:g} s...')
+        model = simulate(measured.info, op['input_speed_rpm'], model_seconds, params)
+    document = build_report(bag, measured, contents, op, model, model_seconds)
+    page = write_report(document, measured, model, out)
+    return document, measured, page

@@ -64,8 +64,9 @@ MEAN_VALUES = ('mesh_h1', 'mesh_h2', 'mesh_h3', 'kurtosis', 'envelope_pump_line'
 class ChannelSummary:
     """Accumulates one channel's results over a whole run.
 
-    Running sums per value (sum, sum of squares, count of finite values), the averaged power
-    spectrum and the last TSA record per shaft: memory does not grow with the run.
+    Running sums per value (sum, sum of squares, count and largest of the finite values),
+    the averaged power spectrum and the last TSA record per shaft: memory does not grow with
+    the run.
     """
 
     name: str
@@ -94,10 +95,11 @@ class ChannelSummary:
     def _add(self, values: dict[str, float]) -> None:
         for key, value in values.items():
             if math.isfinite(value):
-                acc = self.sums.setdefault(key, [0.0, 0.0, 0])
+                acc = self.sums.setdefault(key, [0.0, 0.0, 0, value])
                 acc[0] += value
                 acc[1] += value * value
                 acc[2] += 1
+                acc[3] = max(acc[3], value)
 
     def add_frame(self, values: dict[str, float]) -> None:
         """Accumulate one tsa frame's feature values."""
@@ -155,6 +157,10 @@ class PipelineResult:
     rejected: dict[str, int] = field(default_factory=dict)
     segments: int = 1
     angle: dict[str, Any] = field(default_factory=dict)
+    windows: dict[int, dict[str, ChannelSummary]] = field(default_factory=dict)
+    """With ``window_s``: window number (from the first sample) -> channel -> the summary
+    of the frames that start in it (no spectra, no TSA)."""
+    window_s: float = 0.0
 
 
 def part_channels(channels: list[str], detector_channel: str, part: tuple[int, int]) -> list[str]:
@@ -191,6 +197,10 @@ class MonitoringPipeline:
     encoder_available : bool
         The stream has ``encoder/joint_states`` readings (``angle_source: auto`` uses them
         when there is no tach channel).
+    window_s : float
+        Also summarise the frames per window of this length (s, from the first sample;
+        0 = not): ``result.windows``, the rows of ``gerotor fleet``'s table. Memory grows
+        with the number of windows only.
     """
 
     def __init__(
@@ -199,8 +209,13 @@ class MonitoringPipeline:
         keep_frames: bool = False,
         part: tuple[int, int] = (0, 1),
         encoder_available: bool = False,
+        window_s: float = 0.0,
     ) -> None:
         self.params = params if params is not None else MonitoringParams()
+        if not (window_s >= 0 and math.isfinite(window_s)):
+            raise SignalError(f'window_s must be a finite number >= 0, got {window_s}')
+        self.window_s = window_s
+        self.windows: dict[int, dict[str, ChannelSummary]] = {}
         self.encoder_available = encoder_available
         self.keep_frames = keep_frames
         self.part = part
@@ -370,9 +385,12 @@ class MonitoringPipeline:
             band_outputs = []
         for out in band_outputs:
             self.channels[out.channel].add_band_frame(out.values)
-            if self.keep_frames:
+            if self.keep_frames or self.window_s:
                 stamp = self.sequencer.index_to_ns(out.start_index)
+            if self.keep_frames:
                 self.band_frames.append((out.channel, stamp, out.values))
+            if self.window_s:
+                self._window(out.channel, stamp).add_band_frame(out.values)
         if batch[0].invalid:
             # Zeroed samples would enter the averaged spectra: they start afresh after it.
             self._spectrum = {n: [] for n in self._spectrum}
@@ -386,6 +404,8 @@ class MonitoringPipeline:
         values = {'speed_rpm': frame.speed_rpm, **frame.values}
         if self.keep_frames:
             self.frames.append((frame.channel, stamp, values))
+        if self.window_s:
+            self._window(frame.channel, stamp).add_frame(values)
         if self.alarms is None or frame.channel != self.alarms.channel:
             return
         if math.isfinite(frame.speed_rpm):
@@ -423,6 +443,15 @@ class MonitoringPipeline:
                 self.channels[name].add_power(joined[k : k + n].astype(np.float64), self.tsa.fs)
         self._spectrum = {n: [] for n in self._spectrum}
         self._spectrum_samples = 0
+
+    def _window(self, channel: str, stamp_ns: int) -> ChannelSummary:
+        """Return the summary of ``channel`` in the window holding ``stamp_ns``."""
+        k = max(0, math.floor(self._rel_s(stamp_ns) / self.window_s))
+        per_channel = self.windows.setdefault(k, {})
+        summary = per_channel.get(channel)
+        if summary is None:
+            summary = per_channel[channel] = ChannelSummary(channel, self.channels[channel].unit)
+        return summary
 
     def _rel_s(self, stamp_ns: int) -> float:
         return (stamp_ns - (self.t0_ns if self.t0_ns is not None else stamp_ns)) * 1e-9
@@ -467,6 +496,8 @@ class MonitoringPipeline:
             rejected=dict(self.sequencer.rejected),
             segments=self.sequencer.segments,
             angle=self.tsa.angle_quality() if self.tsa is not None else {},
+            windows=self.windows,
+            window_s=self.window_s,
         )
 
 
