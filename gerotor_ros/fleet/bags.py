@@ -33,7 +33,7 @@ def is_bag(path: Path) -> bool:
 def _is_split_part(path: Path) -> bool:
     """Return True for ``name_K`` beside a bag ``name``: a later part of a split recording."""
     match = _PART.match(path.name)
-    return bool(match) and is_bag(path.with_name(match.group('base')))
+    return match is not None and is_bag(path.with_name(match.group('base')))
 
 
 def find_bags(patterns: Sequence[str], recursive: bool = False) -> list[Path]:
@@ -90,14 +90,14 @@ def fingerprint(bag: Path) -> str:
 
     Over every file of every part: its name, its size, its first and last MiB. A recording
     that changed (appended to, rewritten, another bag copied over it) changes it; a copy to
-    another place or a touched file does not. Reading 2 MiB per file keeps a rerun over
+    another directory or a touched file does not. Reading 2 MiB per file keeps a rerun over
     hundreds of one-hour bags quick, where hashing everything would read them all again.
     """
     digest = hashlib.sha256()
-    for part in _parts(bag):
+    for number, part in enumerate(_parts(bag)):
         for path in sorted(p for p in part.iterdir() if p.is_file()):
             size = path.stat().st_size
-            digest.update(f'{part.name}/{path.name}\0{size}\0'.encode())
+            digest.update(f'{number}/{path.name}\0{size}\0'.encode())
             with path.open('rb') as f:
                 digest.update(f.read(FINGERPRINT_BYTES))
                 if size > FINGERPRINT_BYTES:

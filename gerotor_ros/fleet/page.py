@@ -55,7 +55,8 @@ def _scores(
         if reference <= 0:
             return np.full(values.size, np.nan)
         with np.errstate(divide='ignore', invalid='ignore'):
-            return np.abs(20 * np.log10(values / reference)) / LEVEL_STEP_DB
+            scores: np.ndarray = np.abs(20 * np.log10(values / reference)) / LEVEL_STEP_DB
+        return scores
     return np.maximum(values - reference, 0.0) / alert
 
 
