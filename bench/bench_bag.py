@@ -35,6 +35,7 @@ from gerotor_ros.ros.runtime import FAST_DISCOVERY_PROFILE
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'test'))
 from bagtools import write_stream_bag  # noqa: E402
+from proctools import tree_rss_mib  # noqa: E402
 
 BIN = Path(sys.executable).parent
 CONFIG = Path(__file__).resolve().parents[1] / 'config'
@@ -50,27 +51,6 @@ def write_bag(path: Path, seconds: float, blocks: list[np.ndarray], info_json: s
         for k in range(int(seconds * FS / BLOCK))
     )
     write_stream_bag(path, info_json, NAMES, stamped, t0)
-
-
-def tree_rss_mib(root: int) -> float:
-    """Return the summed resident memory of process ``root`` and its descendants (MiB)."""
-    parents: dict[int, int] = {}
-    rss: dict[int, int] = {}
-    for stat in Path('/proc').glob('[0-9]*/stat'):
-        try:
-            fields = stat.read_text().rsplit(')', 1)[1].split()
-        except OSError:
-            continue
-        pid = int(stat.parent.name)
-        parents[pid], rss[pid] = int(fields[1]), int(fields[21])
-    tree, grew = {root}, True
-    while grew:
-        grew = False
-        for pid, ppid in parents.items():
-            if ppid in tree and pid not in tree:
-                tree.add(pid)
-                grew = True
-    return sum(rss.get(p, 0) for p in tree) * os.sysconf('SC_PAGE_SIZE') / 2**20
 
 
 def replay_bench(lengths: tuple[float, ...] = (60.0, 240.0), jobs: tuple[int, ...] = (2,)) -> None:
@@ -94,7 +74,7 @@ def replay_bench(lengths: tuple[float, ...] = (60.0, 240.0), jobs: tuple[int, ..
                                     stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)  # fmt: skip
             peak = 0.0
             while proc.poll() is None:
-                peak = max(peak, tree_rss_mib(proc.pid))
+                peak = max(peak, sum(tree_rss_mib(proc.pid).values()))
                 time.sleep(0.2)
             wall = time.monotonic() - start
             err = proc.stderr.read().decode() if proc.stderr else ''

@@ -9,3 +9,5 @@
     split_size_mb: 0.0
     split_duration_s: 0.0
     discovery_period_s: 0.25
+    pump_id: ''
+    rig_id: ''

@@ -67,6 +67,8 @@ class Case:
     lobes: int = 4
     extra: dict[str, float] = field(default_factory=dict)
     step_s: float | None = None
+    t0_ns: int = T0_NS
+    """Stamp of the first sample (fleets of bags recorded one after another)."""
 
     @property
     def name(self) -> str:
@@ -189,12 +191,12 @@ def write_case(case: Case, path: Path) -> Path:
     }
     blocks = (
         (
-            T0_NS + round(k * case.block * 1e9 / case.fs),
+            case.t0_ns + round(k * case.block * 1e9 / case.fs),
             samples[k * case.block : (k + 1) * case.block],
         )
         for k in range(samples.shape[0] // case.block)
     )
-    return write_stream_bag(path, json.dumps(info), names, blocks, T0_NS)
+    return write_stream_bag(path, json.dumps(info), names, blocks, case.t0_ns)
 
 
 def corpus(quick: bool = False) -> list[Case]:

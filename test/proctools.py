@@ -29,3 +29,25 @@ def node_pid(node: str, domain: str) -> int | None:
         if any(a.endswith(script) for a in argv[:2]):
             return pid
     return None
+
+
+def tree_rss_mib(root: int) -> dict[int, float]:
+    """Return the resident memory (MiB) of process ``root`` and of each of its descendants."""
+    parents: dict[int, int] = {}
+    rss: dict[int, int] = {}
+    for stat in Path('/proc').glob('[0-9]*/stat'):
+        try:
+            fields = stat.read_text().rsplit(')', 1)[1].split()
+        except OSError:
+            continue
+        pid = int(stat.parent.name)
+        parents[pid], rss[pid] = int(fields[1]), int(fields[21])
+    tree, grew = {root}, True
+    while grew:
+        grew = False
+        for pid, ppid in parents.items():
+            if ppid in tree and pid not in tree:
+                tree.add(pid)
+                grew = True
+    page = os.sysconf('SC_PAGE_SIZE') / 2**20
+    return {pid: rss[pid] * page for pid in tree if pid in rss}

@@ -95,3 +95,20 @@ def test_every_yaml_in_config_names_known_nodes_and_validates():
             node = str(section).rstrip('/').split('/')[-1]
             assert node in NODE_MODULES, f'{path}: unknown node {section!r}'
             node_specs(node).validate(load_params_file(path, node))
+
+
+def _readme_table(section: str) -> list[str]:
+    """Return the rows of the first parameter table under README heading ``### section``."""
+    lines = (CONFIG.parent / 'README.md').read_text().splitlines()
+    start = next(i for i, line in enumerate(lines) if line.split(' (')[0] == f'### {section}')
+    first = next(i for i in range(start, len(lines)) if lines[i].startswith('| parameter |'))
+    end = next(i for i in range(first, len(lines)) if not lines[i].startswith('|'))
+    return lines[first:end]
+
+
+@pytest.mark.parametrize('node', sorted(NODE_MODULES))
+def test_the_readme_parameter_tables_are_the_specs(node):
+    rows = [
+        r for r in node_specs(node).markdown_table().splitlines() if not r.startswith('| `model.')
+    ]
+    assert _readme_table(node) == rows, f'README ### {node}: regenerate from the spec'

@@ -309,3 +309,19 @@ def test_a_fleet_on_a_real_scheduler_survives_a_worker_killed_in_the_middle(tmp_
     # No half-written report directory is left where the table is read from.
     assert not [p for p in (out / 'bags').iterdir() if not p.name.startswith('.')
                 and not (p / 'fleet-entry.json').exists()]  # fmt: skip
+
+
+def test_the_recorders_pump_and_rig_reach_the_fleet_through_the_bag_metadata(tmp_path):
+    from gerotor_ros.bag.store import BagWriter
+
+    writer = BagWriter(tmp_path / 'bag', custom_data={'pump_id': 'GP-0042', 'rig_id': 'R3'})
+    writer.add_topic('/gerotor/daq/info', 'std_msgs/msg/String', latched=True)
+    writer.close()
+    assert identify(tmp_path / 'bag', '', {}) == {'pump_id': 'GP-0042', 'rig_id': 'R3'}
+
+
+def test_the_readme_documents_the_table_as_it_is_written():
+    from gerotor_ros.fleet.table import markdown_schema
+
+    readme = (Path(__file__).resolve().parents[1] / 'README.md').read_text()
+    assert markdown_schema() in readme

@@ -67,6 +67,9 @@ class BagWriter:
     append : bool
         If the bag exists, add parts after its last one (a recorder restarted after a
         crash); otherwise an existing bag is an error.
+    custom_data : dict, optional
+        Written into every part's ``metadata.yaml`` ``custom_data`` (``pump_id``, ``rig_id``:
+        what ``gerotor fleet`` names the pump by).
     """
 
     def __init__(
@@ -76,6 +79,7 @@ class BagWriter:
         split_size_bytes: float = 0,
         split_duration_s: float = 0,
         append: bool = False,
+        custom_data: dict[str, str] | None = None,
     ) -> None:
         from rosbags.rosbag2 import StoragePlugin
 
@@ -85,6 +89,7 @@ class BagWriter:
         self.plugin = StoragePlugin.MCAP if storage == 'mcap' else StoragePlugin.SQLITE3
         self.split_size = split_size_bytes
         self.split_duration_ns = split_duration_s * 1e9
+        self.custom_data = dict(custom_data or {})
         self.parts: list[Path] = []
         self.counts: dict[str, int] = {}
         self._types: dict[str, str] = {}
@@ -112,6 +117,8 @@ class BagWriter:
 
         try:
             writer = Writer(path, version=8, storage_plugin=self.plugin)
+            for key, value in self.custom_data.items():
+                writer.set_custom_data(key, str(value))
             writer.open()
         except OSError as exc:
             raise BagError(f'cannot create bag {path}: {exc.strerror or exc}') from None

@@ -10,7 +10,8 @@ The drift of a pump compares its latest windows with its first ones, per feature
 The first windows are those within ``baseline_hours`` of the pump's first one, at most half
 of its windows; the latest are as many at the end. A pump's drift is its largest feature
 score (1 = a doubling, or a rise by the alert threshold); *since* is the start of the last
-run of windows whose score (a median of three) stays at or above :data:`SINCE_SCORE`.
+run of windows whose score (a median of three neighbours) stays at or above
+:data:`SINCE_SCORE`.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ import html
 import io
 import math
 import os
+import warnings
 from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -92,6 +94,18 @@ def pump_drift(
     }
     if n < 2:
         return out
+    with warnings.catch_warnings():  # features missing in every window: NaN, no score
+        warnings.simplefilter('ignore', RuntimeWarning)
+        return _drift(rows, alerts, baseline_hours, out)
+
+
+def _drift(
+    rows: list[dict[str, Any]],
+    alerts: dict[str, float],
+    baseline_hours: float,
+    out: dict[str, Any],
+) -> dict[str, Any]:
+    n = len(rows)
     starts = np.array([r['start_time'] for r in rows], dtype=np.int64)
     in_hours = int(np.sum(starts < starts[0] + baseline_hours * 3.6e12))
     count = max(1, min(in_hours, n // 2))
@@ -120,7 +134,10 @@ def pump_drift(
     else:
         change = f'{first:.3g} -> {last:.3g}'
     out.update(drift=score, feature=key, change=change)
-    smooth = np.array([np.nanmedian(scores[max(0, i - 1) : i + 2]) for i in range(n)], dtype=float)
+    # A median of three against single odd windows; at the ends the lower of two, so that
+    # a step is dated at its first window.
+    near = [scores[max(0, i - 1) : i + 2] for i in range(n)]
+    smooth = np.array([np.nanmedian(v) if v.size == 3 else np.nanmin(v) for v in near])
     above = np.nan_to_num(smooth, nan=0.0) >= SINCE_SCORE
     if above[-1]:
         i = n - 1

@@ -34,6 +34,12 @@ from gerotor_ros.specs import MonitoringParams
 FLEET_SCHEMA_VERSION = 1
 """Version of the table's schema and of ``fleet-entry.json`` (part of every key)."""
 
+WORKER_CONFIG = {
+    'distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_': None,
+    'distributed.worker.profile.enabled': False,
+}
+"""Dask settings of the local cluster's workers (README: the same for a cluster's)."""
+
 ENTRY = 'fleet-entry.json'
 ROWS = 'windows.json'
 
@@ -205,6 +211,7 @@ def _eta_text(seconds: float) -> str:
 
 def _client(scheduler: str, scheduler_file: str, workers: int) -> tuple[Any, Any]:
     """Return (client, cluster or None): an existing scheduler, or a LocalCluster."""
+    import dask
     from distributed import Client, LocalCluster
 
     if scheduler:
@@ -213,13 +220,18 @@ def _client(scheduler: str, scheduler_file: str, workers: int) -> tuple[Any, Any
         return Client(scheduler_file=scheduler_file, timeout='30s'), None
     n = workers or (os.cpu_count() or 1)
     # One single-threaded process per core: the replay is numba and numpy under the GIL.
-    cluster = LocalCluster(
-        n_workers=n,
-        threads_per_worker=1,
-        processes=True,
-        dashboard_address=None,
-        silence_logs=logging.ERROR,
-    )
+    # The worker defaults cost the replay about a quarter of its speed (measured,
+    # bench/README): glibc trimming at 64 KiB unmaps every large temporary array, and the
+    # statistical profiler stops the task thread every 10 ms.
+    with dask.config.set(WORKER_CONFIG):  # the nannies take it at their start
+        cluster = LocalCluster(
+            n_workers=n,
+            threads_per_worker=1,
+            processes=True,
+            # No dashboard; its HTTP server (health routes) on any free local port, not 8787.
+            scheduler_kwargs={'dashboard': False, 'dashboard_address': '127.0.0.1:0'},
+            silence_logs=logging.ERROR,
+        )
     return Client(cluster), cluster
 
 

@@ -44,8 +44,15 @@ COLUMNS: tuple[tuple[str, str, str], ...] = (
     ('unit', 'string', "the channel's unit (of the band level columns)"),
     ('frames', 'int64', 'tsa frames of the channel starting in the window'),
     ('speed_rpm', 'float64', 'mean input shaft speed (rpm)'),
-    *((key, 'float64', f'{key} level, RMS over the window (channel unit)') for key in RMS_VALUES),
-    *((key, 'float64', f'mean {key} of the frames') for key in MEAN_FEATURES),
+    ('rms_overall', 'float64', 'overall RMS (band_rms frames; power mean, channel unit)'),
+    ('rms0', 'float64', 'RMS of the mesh harmonics and their pump sidebands (tsa frames)'),
+    ('rms1', 'float64', 'RMS below band_split_hz, 3 kHz by default (band_rms frames)'),
+    ('rms2', 'float64', 'RMS above band_split_hz (band_rms frames)'),
+    *((f'mesh_h{k}', 'float64', f'amplitude of mesh harmonic {k}, frame mean') for k in (1, 2, 3)),
+    ('kurtosis', 'float64', 'kurtosis of the frame signal, frame mean (-)'),
+    ('crest_factor', 'float64', 'peak over RMS of the frame signal, frame mean (-)'),
+    ('envelope_pump_line', 'float64', 'pump-chamber line of the 3-8 kHz envelope, frame mean'),
+    ('envelope_pump_ratio', 'float64', 'that line over the envelope floor, frame mean (-)'),
     ('dba', 'float64', 'A-weighted level of the first microphone channel, energy mean (dBA)'),
     *(
         col

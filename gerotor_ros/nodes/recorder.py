@@ -42,6 +42,7 @@ class RecorderNode(GerotorNode):
                 p['split_size_mb'] * 2**20,
                 p['split_duration_s'],
                 append=p['append'],
+                custom_data={k: p[k] for k in ('pump_id', 'rig_id') if p[k]},
             )
         except BagError as exc:
             raise ParameterError(str(exc)) from None

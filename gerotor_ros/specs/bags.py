@@ -14,6 +14,8 @@ RECORDER_SPECS = ParamSet(
         ParamSpec('split_size_mb', 0.0, 'MiB', 'Start a new bag part after this size (0 = never)', 0.0, 1e6),
         ParamSpec('split_duration_s', 0.0, 's', 'Start a new bag part after this duration (0 = never)', 0.0, 1e7),
         ParamSpec('discovery_period_s', 0.25, 's', 'How often new matching topics are looked for', 0.01, 60.0),
+        ParamSpec('pump_id', '', '', "Pump recorded, written to the bag's metadata custom_data (gerotor fleet's pump)"),
+        ParamSpec('rig_id', '', '', "Rig recorded on, written to the bag's metadata custom_data"),
     ]
 )  # fmt: skip
 
