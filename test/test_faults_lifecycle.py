@@ -26,3 +26,18 @@ def test_sim_rig_stopped_by_sigint_while_publishing_to_a_subscriber_exits_cleanl
     code = node.stop(signal.SIGINT)
     assert code == 0, node.stderr
     assert 'Traceback' not in node.stderr and 'RCLError' not in node.stderr, node.stderr
+
+
+@pytest.mark.parametrize('delay_s', [0.05, 0.2, 0.4, 0.7, 1.0, 1.5])
+def test_a_node_interrupted_while_it_loads_exits_as_interrupted_without_a_traceback(
+    launch, delay_s
+):
+    import time
+
+    # band_rms loads rclpy and the compiled kernels: a different moment of that each time
+    # (gerotor up's Ctrl-C during start-up once caught rclpy's import: exit code 1).
+    node = launch('band_rms')
+    time.sleep(delay_s)
+    code = node.stop(signal.SIGINT)
+    assert code in (0, 130), node.stderr
+    assert 'Traceback' not in node.stderr and 'Error' not in node.stderr, node.stderr

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import signal
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -15,6 +16,7 @@ from rclpy.node import Node
 
 from gerotor_ros.core.errors import GerotorError, ParameterError
 from gerotor_ros.core.params import ParamSet
+from gerotor_ros.nodes import interrupted_while_loading
 from gerotor_ros.ros import qos
 from gerotor_ros.ros.params import HOSTED_NAMES, check_params_files, declare_params
 
@@ -178,10 +180,15 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: Sequence[str] | Non
     (``/**/<node>:`` keys of the params files).
     """
     argv = list(args) if args is not None else sys.argv
+    if signal.getsignal(signal.SIGINT) is interrupted_while_loading:
+        # Ctrl-C is a KeyboardInterrupt again from here; rclpy.init installs its handler.
+        signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
         # rcl parses the params files in init and fails with a traceback; read them first.
         check_params_files(argv)
         rclpy.init(args=argv)
+    except KeyboardInterrupt:
+        return 130
     except ParameterError as exc:
         print(f'error: {exc}', file=sys.stderr)
         return 2
