@@ -11,9 +11,7 @@ Run: ``.venv/bin/python bench/bench_fleet.py [--bags 40] [--seconds 20]``.
   of the bags alone, and a rerun with nothing new (every report current);
 - the cost of one hour of a rig recording (4 channels x 51.2 kHz from the simulated rig):
   ``gerotor fleet`` of one bag of ``--rig-seconds`` with 1 worker, from which the README
-  estimates what a 32-worker cluster does with 1000 one-hour bags;
-- the same bag's task (no model) in this process, on a Dask worker with its default
-  settings and with the fleet's (:data:`~gerotor_ros.fleet.run.WORKER_CONFIG`).
+  estimates what a 32-worker cluster does with 1000 one-hour bags.
 """
 
 from __future__ import annotations
@@ -105,34 +103,6 @@ def rig_bag(path: Path, seconds: float) -> Path:
     return write_stream_bag(path, rig.stream_info().to_json(), names, stamped, T0_NS)
 
 
-def task_seconds(bag: Path, out: Path, where: str) -> float:
-    """Return the wall time of the fleet task of ``bag`` (no model), second of two runs."""
-    import logging
-
-    import dask
-    from distributed import Client, LocalCluster
-
-    from gerotor_ros.fleet.run import WORKER_CONFIG, FleetSettings, analyse_bag
-    from gerotor_ros.specs import MonitoringParams
-
-    (out / 'bags').mkdir(parents=True, exist_ok=True)
-    settings = FleetSettings(str(out), MonitoringParams(), model_seconds=0.0)
-    if where == 'here':
-        for _ in range(2):
-            start = time.monotonic()
-            analyse_bag(str(bag), settings, 'key', 'bag')
-        return time.monotonic() - start
-    config = WORKER_CONFIG if where == 'tuned' else {}
-    with dask.config.set(config):
-        cluster = LocalCluster(n_workers=1, threads_per_worker=1, silence_logs=logging.ERROR,
-                               scheduler_kwargs={'dashboard': False, 'dashboard_address': '127.0.0.1:0'})  # fmt: skip
-    with cluster, Client(cluster) as client:
-        for _ in range(2):
-            start = time.monotonic()
-            client.submit(analyse_bag, str(bag), settings, 'key', 'bag', pure=False).result()
-        return time.monotonic() - start
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--bags', type=int, default=40)
@@ -187,11 +157,6 @@ def main() -> None:
     print(f'estimate: {hours} one-hour bags on {cluster} workers: {hours * per_hour / cluster / 3600:.1f} h '
           f'(per hour of data {per_hour:.0f} s on one worker), reading '
           f'{cluster * rig_mib / task["seconds"]:.0f} MiB/s in all')  # fmt: skip
-    times = {where: task_seconds(rig, tmp / f'task_{where}', where)
-             for where in ('here', 'default', 'tuned')}  # fmt: skip
-    print(f'task of the rig bag, no model: {times["here"]:.1f} s in this process, '
-          f'{times["default"]:.1f} s on a Dask worker as it comes, '
-          f'{times["tuned"]:.1f} s with the fleet\'s worker settings')  # fmt: skip
     shutil.rmtree(tmp)
 
 

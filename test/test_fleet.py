@@ -325,3 +325,33 @@ def test_the_readme_documents_the_table_as_it_is_written():
 
     readme = (Path(__file__).resolve().parents[1] / 'README.md').read_text()
     assert markdown_schema() in readme
+
+
+def test_fleet_input_errors_are_one_line_with_exit_code_2(tmp_path):
+    bag = write_case(Case('healthy', 1000, seconds=1.0), tmp_path / 'fleet' / 'a')
+    missing = _fleet(bag, '--out', tmp_path / 'out', '--scheduler-file', tmp_path / 'no.json',
+                     cwd=tmp_path)  # fmt: skip
+    assert missing.returncode == 2
+    assert missing.stderr.strip().splitlines()[-1].startswith('gerotor: error: no scheduler file')
+    for args, text in (
+        ([tmp_path / 'nothing'], 'no such bag'),
+        ([tmp_path / 'fleet'], '--recursive'),
+        ([bag, '--window-s', '0'], '--window-s'),
+        ([bag, '--id-from', '(unclosed'], '--id-from'),
+    ):
+        done = _fleet(*args, '--out', tmp_path / 'out', cwd=tmp_path)
+        assert done.returncode == 2, done.stderr
+        assert 'Traceback' not in done.stderr and text in done.stderr, done.stderr
+
+
+def test_a_fleet_of_bad_bags_only_still_writes_an_empty_table_and_the_reasons(tmp_path):
+    _corrupt_bag(tmp_path / 'fleet' / 'x')
+    _corrupt_bag(tmp_path / 'fleet' / 'y')
+    done = _fleet(tmp_path / 'fleet', '--recursive', '--out', tmp_path / 'out', '--workers', 1,
+                  cwd=tmp_path)  # fmt: skip
+    assert done.returncode == 1, done.stderr
+    assert 'Traceback' not in done.stderr
+    assert _table(tmp_path / 'out') == []
+    assert [n for n, _, _ in COLUMNS] == pq.read_schema(tmp_path / 'out' / 'fleet.parquet').names
+    summary = json.loads((tmp_path / 'out' / 'fleet.json').read_text())
+    assert summary['failed'] == 2 and all(o['error'] for o in summary['outcomes'])

@@ -34,11 +34,8 @@ from gerotor_ros.specs import MonitoringParams
 FLEET_SCHEMA_VERSION = 1
 """Version of the table's schema and of ``fleet-entry.json`` (part of every key)."""
 
-WORKER_CONFIG = {
-    'distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_': None,
-    'distributed.worker.profile.enabled': False,
-}
-"""Dask settings of the local cluster's workers (README: the same for a cluster's)."""
+CONNECT_TIMEOUT_S = 30
+"""How long the client tries to reach an existing scheduler (s)."""
 
 ENTRY = 'fleet-entry.json'
 ROWS = 'windows.json'
@@ -211,27 +208,28 @@ def _eta_text(seconds: float) -> str:
 
 def _client(scheduler: str, scheduler_file: str, workers: int) -> tuple[Any, Any]:
     """Return (client, cluster or None): an existing scheduler, or a LocalCluster."""
-    import dask
     from distributed import Client, LocalCluster
 
-    if scheduler:
-        return Client(scheduler, timeout='30s'), None
-    if scheduler_file:
-        return Client(scheduler_file=scheduler_file, timeout='30s'), None
+    if scheduler or scheduler_file:
+        where = scheduler or f'the scheduler of {scheduler_file}'
+        if scheduler_file and not Path(scheduler_file).is_file():
+            raise GerotorError(f'no scheduler file {scheduler_file}')
+        try:
+            if scheduler:
+                return Client(scheduler, timeout=CONNECT_TIMEOUT_S), None
+            return Client(scheduler_file=scheduler_file, timeout=CONNECT_TIMEOUT_S), None
+        except (OSError, TimeoutError, ValueError) as exc:
+            raise GerotorError(f'cannot reach {where}: {exc}') from None
     n = workers or (os.cpu_count() or 1)
     # One single-threaded process per core: the replay is numba and numpy under the GIL.
-    # The worker defaults cost the replay about a quarter of its speed (measured,
-    # bench/README): glibc trimming at 64 KiB unmaps every large temporary array, and the
-    # statistical profiler stops the task thread every 10 ms.
-    with dask.config.set(WORKER_CONFIG):  # the nannies take it at their start
-        cluster = LocalCluster(
-            n_workers=n,
-            threads_per_worker=1,
-            processes=True,
-            # No dashboard; its HTTP server (health routes) on any free local port, not 8787.
-            scheduler_kwargs={'dashboard': False, 'dashboard_address': '127.0.0.1:0'},
-            silence_logs=logging.ERROR,
-        )
+    cluster = LocalCluster(
+        n_workers=n,
+        threads_per_worker=1,
+        processes=True,
+        # No dashboard; its HTTP server (health routes) on any free local port, not 8787.
+        scheduler_kwargs={'dashboard': False, 'dashboard_address': '127.0.0.1:0'},
+        silence_logs=logging.ERROR,
+    )
     return Client(cluster), cluster
 
 
