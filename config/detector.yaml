@@ -12,11 +12,11 @@
     spike_blocks: 4
     max_accel_m_s2: 500000.0
     max_sound_pa: 20000.0
-    cavitation: {indicator: hf_cavitation_index, alert: 0.06, danger: 0.2, hysteresis: 0.2,
+    cavitation: {indicator: hf_cavitation_index, enabled: true, alert: 0.06, danger: 0.2, hysteresis: 0.2,
       enter_delay_s: 0.6, leave_delay_s: 2.0, min_speed_rpm: 0.0, max_speed_rpm: 100000.0,
       latch: false, baseline_s: 0.0,
       baseline_alert: 2.0, baseline_danger: 4.0}
-    backlash_impact: {indicator: hf_impact_index, alert: 0.08, danger: 0.2, hysteresis: 0.2,
+    backlash_impact: {indicator: hf_impact_index, enabled: true, alert: 0.08, danger: 0.2, hysteresis: 0.2,
       enter_delay_s: 0.6, leave_delay_s: 2.0, min_speed_rpm: 0.0, max_speed_rpm: 100000.0,
       latch: false, baseline_s: 0.0,
       baseline_alert: 2.0, baseline_danger: 4.0}

@@ -49,6 +49,17 @@ def test_colcon_build_installs_a_runnable_node(tmp_path, ros_env, ros_client):
         capture_output=True, text=True, env=env, check=True, cwd=tmp_path,
     ).stdout  # fmt: skip
     assert where.startswith(str(site))
+    share = install / 'share' / 'gerotor_ros'
+    for name in ('config/scenarios/cavitation_onset.yaml', 'config/examples/daq_file.yaml'):
+        assert (share / name).exists(), name
+    # The installed package finds its scenarios in its share directory (gerotor up NAME).
+    found = subprocess.run(
+        [sys.executable, '-c',
+         'from gerotor_ros.paths import scenario_file; print(scenario_file("cavitation_onset"))'],
+        capture_output=True, text=True, env=env, cwd=tmp_path,
+    )  # fmt: skip
+    assert found.returncode == 0, found.stderr
+    assert found.stdout.strip() == str(share / 'config' / 'scenarios' / 'cavitation_onset.yaml')
     from ament_index_python.packages import get_package_share_directory
 
     node = NodeProcess(

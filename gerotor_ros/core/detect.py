@@ -51,6 +51,8 @@ class RuleConfig:
         The rule is active only inside this input-speed range; outside it is gated (OK).
     latch : bool
         Alarms stay until acknowledged.
+    enabled : bool
+        A disabled rule judges nothing and stays OK (gated), its value still reported.
     baseline_s : float
         If > 0, learn the indicator's mean per speed bin during the first ``baseline_s`` of data
         and judge the value as a ratio to it.
@@ -72,6 +74,7 @@ class RuleConfig:
     min_speed_rpm: float = 0.0
     max_speed_rpm: float = 1e5
     latch: bool = False
+    enabled: bool = True
     baseline_s: float = 0.0
     baseline_bin_rpm: float = 100.0
     baseline_alert: float = 2.0
@@ -206,7 +209,9 @@ class AlarmRule:
         self.value = value
         self._last_t = t
         self.gated = not (
-            math.isfinite(speed_rpm) and c.min_speed_rpm <= speed_rpm <= c.max_speed_rpm
+            c.enabled
+            and math.isfinite(speed_rpm)
+            and c.min_speed_rpm <= speed_rpm <= c.max_speed_rpm
         )
         judgeable = not self.gated and math.isfinite(value)
         self.judged = self._judge(t, value, speed_rpm) if judgeable else math.nan
@@ -245,6 +250,8 @@ class AlarmRule:
     def _describe(self) -> str:
         c = self.config
         if self.gated:
+            if not c.enabled:
+                return 'disabled (enabled: false)'
             return f'gated: speed outside [{c.min_speed_rpm:g}, {c.max_speed_rpm:g}] rpm'
         ref = ' x baseline' if c.baseline_s > 0 or self._reference is not None else ''
         alert, danger = self.thresholds

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.integrate import trapezoid  # np.trapezoid needs numpy 2; this works with 1.x too
 
 from gerotor_ros.core.errors import ParameterError
 
@@ -261,9 +262,9 @@ def tooth_compliance(gear: Gear, roll: FloatArray, material: Material) -> ToothC
         ai, ii = 2 * width * hi, (2.0 / 3.0) * width * hi**3
         c1, s1 = math.cos(alpha1[i]), math.sin(alpha1[i])
         moment = (y_c[i] - yi) * c1 - h_c[i] * s1
-        bending[i] = np.trapezoid(moment**2 / (e * ii), yi)
-        shear[i] = np.trapezoid(1.2 * c1**2 / (g * ai), yi)
-        axial[i] = np.trapezoid(s1**2 / (e * ai), yi)
+        bending[i] = trapezoid(moment**2 / (e * ii), yi)
+        shear[i] = trapezoid(1.2 * c1**2 / (g * ai), yi)
+        axial[i] = trapezoid(s1**2 / (e * ai), yi)
     # Fillet foundation (Sainsot et al. 2004).
     a0 = gear.pressure_angle_rad
     theta_f = (

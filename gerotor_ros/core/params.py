@@ -208,9 +208,10 @@ class ParamSet:
             '|---|---|---|---|---|---|',
         ]
         for s in self._specs.values():
+            dynamic = '' if s.read_only else ' (settable at run time)'
             rows.append(
                 f'| `{s.name}` | {s.type_name} | `{s.default!r}` | {s.unit or "-"} | '
-                f'{s.range_text} | {s.description} |'
+                f'{s.range_text} | {s.description}{dynamic} |'
             )
         return '\n'.join(rows)
 

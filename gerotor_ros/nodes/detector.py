@@ -23,7 +23,8 @@ from gerotor_ros.ros import qos
 from gerotor_ros.ros.frames import stamp_to_ns
 from gerotor_ros.ros.node import GerotorNode, run_node
 from gerotor_ros.ros.stream_input import StreamInput
-from gerotor_ros.specs import DETECTOR_SPECS
+from gerotor_ros.specs import DETECTOR_SPECS, RULES
+from gerotor_ros.specs.monitoring import RUN_TIME_RULE_KEYS
 
 SPECS = DETECTOR_SPECS
 
@@ -55,6 +56,18 @@ class DetectorNode(GerotorNode):
         self._state = 'waiting'
         self.create_service(Trigger, '~/acknowledge', self._acknowledge)
         self.create_service(Trigger, '~/relearn_baseline', self._relearn)
+
+    def on_params_changed(self, changed: dict[str, Any]) -> None:
+        """Apply changed rule settings at once, keeping each rule's level and clocks."""
+        super().on_params_changed(changed)
+        for rule in RULES:
+            settings = {
+                key: self.params[f'{rule}.{key}']
+                for key in RUN_TIME_RULE_KEYS
+                if f'{rule}.{key}' in changed
+            }
+            if settings:
+                self.alarms.configure_rule(rule, settings)
 
     def _on_segment(self, info: StreamInfo) -> None:
         self.alarms.set_stream(info)

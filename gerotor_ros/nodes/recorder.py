@@ -10,6 +10,7 @@ from __future__ import annotations
 import fnmatch
 import struct
 import sys
+import time
 from pathlib import Path
 from typing import Any
 
@@ -47,6 +48,10 @@ class RecorderNode(GerotorNode):
         except BagError as exc:
             raise ParameterError(str(exc)) from None
         self.subscribed: dict[str, str] = {}
+        self._recording_subs: dict[str, Any] = {}
+        self._next_match = 0.0
+        self.best_effort: set[str] = set()
+        """Topics recorded best effort because their publisher offers nothing else."""
         self.missed_frames = 0
         self.lost = 0
         # The nodes' sequencer, fed stamps and lengths only: the same gaps as the monitors.
@@ -80,9 +85,36 @@ class RecorderNode(GerotorNode):
                 self.subscribed[topic] = msgtype
                 continue
             profile = qos.LATCHED if topic in LATCHED_TOPICS else _RECORD_QOS
-            self.create_subscription(msg_class, topic, self._callback(topic), profile, raw=True)
+            self._recording_subs[topic] = self.create_subscription(
+                msg_class, topic, self._callback(topic), profile, raw=True
+            )
             self.subscribed[topic] = msgtype
             self.get_logger().info(f'recording {topic} [{msgtype}]')
+        self._match_publishers()
+
+    def _match_publishers(self) -> None:
+        """Record best effort what only a best-effort publisher offers (as rosbag2 does).
+
+        A reliable subscription would record nothing of it; blocks lost on the way are
+        counted as missed blocks, and the node's status says which topics are best effort.
+        """
+        now = time.monotonic()
+        if now < self._next_match:
+            return
+        self._next_match = now + qos.ADAPT_PERIOD_S
+        for topic, sub in list(self._recording_subs.items()):
+            if topic in self.best_effort or not qos.offers_best_effort(self, topic):
+                continue
+            profile = qos.best_effort(sub.qos_profile)
+            self.destroy_subscription(sub)
+            self._recording_subs[topic] = self.create_subscription(
+                sub.msg_type, topic, self._callback(topic), profile, raw=True
+            )
+            self.best_effort.add(topic)
+            self.get_logger().warning(
+                f'{topic} has a best-effort publisher: recorded best effort (losses on the '
+                'way are counted as missed blocks)'
+            )
 
     def _callback(self, topic: str) -> Any:
         frames = topic.endswith('/daq/frames')
@@ -135,6 +167,8 @@ class RecorderNode(GerotorNode):
         level, message, values = super().node_status()
         values.update(topics=len(self.subscribed), messages=sum(self.writer.counts.values()),
                       missed_frames=self.missed_frames, parts=len(self.writer.parts))  # fmt: skip
+        if self.best_effort:
+            values['best_effort_topics'] = ' '.join(sorted(self.best_effort))
         unwritten = sum(self.writer.unwritten.values())
         values['unwritten'] = unwritten
         if self.writer.failed:

@@ -19,6 +19,7 @@ from gerotor_ros.core.params import ParamSet
 from gerotor_ros.nodes import interrupted_while_loading
 from gerotor_ros.ros import qos
 from gerotor_ros.ros.params import HOSTED_NAMES, check_params_files, declare_params
+from gerotor_ros.specs import check_together
 
 try:
     from rclpy.event_handler import PublisherEventCallbacks
@@ -59,7 +60,9 @@ class GerotorNode(Node):
 
     def __init__(self, name: str, **kwargs: Any) -> None:
         super().__init__(name, namespace=kwargs.pop('namespace', None) or '/gerotor', **kwargs)
-        self.params: dict[str, Any] = declare_params(self, self.SPECS, self.on_params_changed)
+        self.params: dict[str, Any] = declare_params(
+            self, self.SPECS, self.on_params_changed, lambda v: check_together(name, v)
+        )
         self.errors = 0
         self.publish_waits = 0  # publishes retried because a subscriber lagged
         self.error_kinds: dict[str, int] = {}
@@ -153,6 +156,9 @@ class GerotorNode(Node):
         self.publish_statuses(statuses + self.extra_statuses())
 
 
+SHUTDOWN_WAIT_S = 0.5
+"""How long an error that may be a Ctrl-C waits for rclpy to shut the context down (s)."""
+
 PUBLISH_RETRY_S = 0.005
 """Wait between attempts to publish to subscribers whose queues are full (s)."""
 
@@ -223,9 +229,16 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: Sequence[str] | Non
         time.sleep(LINGER_S)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except _rclpy.RCLError:
+    except (_rclpy.RCLError, RuntimeError) as exc:
         # Ctrl-C shuts the context down while a callback may be publishing: its "context is
-        # invalid" error is the stop itself, not a failure.
+        # invalid" error is the stop itself, not a failure. A SIGINT that lands inside
+        # rclpy's C++ call taking a message surfaces as pybind11's "Unable to convert call
+        # argument" RuntimeError (gerotor up's Ctrl-C test caught it once): the context goes
+        # down a moment later, which is what tells the stop from a real failure.
+        if 'Unable to convert call argument' in str(exc):
+            deadline = time.monotonic() + SHUTDOWN_WAIT_S
+            while rclpy.ok() and time.monotonic() < deadline:
+                time.sleep(0.01)
         if rclpy.ok():
             raise
     finally:

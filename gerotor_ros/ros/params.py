@@ -90,13 +90,15 @@ def declare_params(
     node: Node,
     specs: ParamSet,
     on_change: Callable[[dict[str, Any]], None] | None = None,
+    check_values: Callable[[dict[str, Any]], None] | None = None,
 ) -> dict[str, Any]:
     """Declare every spec on ``node`` and return the validated values.
 
     Overrides (``--ros-args -p`` or ``--params-file``) are checked against the spec first,
     so a wrong value fails with a message naming the parameter, the value and the range.
-    Later ``set_parameters`` calls are validated the same way; accepted changes of
-    non-read-only parameters are passed to ``on_change``.
+    Later ``set_parameters`` calls are validated the same way, and the values they would
+    leave by ``check_values`` (the checks across parameters, raising ParameterError);
+    accepted changes of non-read-only parameters are passed to ``on_change`` and logged.
 
     Raises
     ------
@@ -128,6 +130,8 @@ def declare_params(
     values = {s.name: node.get_parameter(s.name).value for s in specs}
     values = specs.validate(values)
 
+    current = dict(values)
+
     def check(parameters: list[Parameter[Any]]) -> SetParametersResult:
         changed = {}
         for parameter in parameters:
@@ -137,7 +141,18 @@ def declare_params(
                 changed[parameter.name] = specs[parameter.name].validate(parameter.value)
             except ParameterError as exc:
                 return SetParametersResult(successful=False, reason=str(exc))
-        if changed and on_change is not None:
+        if not changed:
+            return SetParametersResult(successful=True)
+        try:
+            if check_values is not None:
+                check_values({**current, **changed})
+        except ParameterError as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        for name, value in changed.items():
+            if current[name] != value:
+                node.get_logger().info(f'parameter {name}: {current[name]!r} -> {value!r}')
+        current.update(changed)
+        if on_change is not None:
             on_change(changed)
         return SetParametersResult(successful=True)
 

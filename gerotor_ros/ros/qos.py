@@ -1,4 +1,7 @@
-"""QoS profiles of the gerotor topics."""
+"""QoS profiles of the gerotor topics, and matching best-effort publishers."""
+
+import copy
+from typing import Any
 
 from rclpy.qos import (
     DurabilityPolicy,
@@ -40,3 +43,26 @@ EVENTS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,
 )
 """``alerts`` and ``/diagnostics``."""
+
+
+ADAPT_PERIOD_S = 1.0
+"""How often subscribers look at the QoS their publishers offer (s)."""
+
+
+def offers_best_effort(node: Any, topic: str) -> bool:
+    """Return True if a publisher of ``topic`` offers best effort only.
+
+    A reliable subscription does not match such a publisher (SensorDataQoS, the ROS
+    convention for sensor drivers): nothing would arrive, silently.
+    """
+    return any(
+        info.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT
+        for info in node.get_publishers_info_by_topic(topic)
+    )
+
+
+def best_effort(profile: QoSProfile) -> QoSProfile:
+    """Return a copy of ``profile`` with best-effort reliability (history and depth kept)."""
+    adapted = copy.copy(profile)
+    adapted.reliability = ReliabilityPolicy.BEST_EFFORT
+    return adapted

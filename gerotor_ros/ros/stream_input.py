@@ -10,6 +10,8 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
+from rclpy.qos import ReliabilityPolicy
+from rclpy.qos_overriding_options import QoSOverridingOptions
 from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import String
 
@@ -64,8 +66,39 @@ class StreamInput:
         self.rejected_info = ''
         """Why the last daq/info was refused (empty once a valid one is in force)."""
         node.create_subscription(String, 'daq/info', self._info_cb, qos.LATCHED)
+        # Reliable by default; qos_overrides./gerotor/daq/frames.subscription.* parameters
+        # (reliability, history, depth) change that, as for any ROS 2 node.
         self._frames_sub = node.create_subscription(
-            PointCloud2, 'daq/frames', self._frames_cb, qos.FRAMES
+            PointCloud2, 'daq/frames', self._frames_cb, qos.FRAMES,
+            qos_overriding_options=QoSOverridingOptions.with_default_policies(),
+        )  # fmt: skip
+        self._qos_timer = node.create_timer(qos.ADAPT_PERIOD_S, self._match_publishers)
+
+    @property
+    def reliability(self) -> str:
+        """Return the frames subscription's reliability (``reliable`` or ``best_effort``)."""
+        return str(self._frames_sub.qos_profile.reliability.name).lower()
+
+    def _match_publishers(self) -> None:
+        """Subscribe best effort once a best-effort publisher appears (as rosbag2 does).
+
+        A reliable subscription would receive nothing from it. Blocks lost on the way are
+        found by the sequencer like any other and reported as gaps.
+        """
+        profile = self._frames_sub.qos_profile
+        if profile.reliability == ReliabilityPolicy.BEST_EFFORT:
+            self._qos_timer.cancel()
+            return
+        if not qos.offers_best_effort(self._node, self.frames_topic):
+            return
+        self._node.destroy_subscription(self._frames_sub)
+        self._frames_sub = self._node.create_subscription(
+            PointCloud2, 'daq/frames', self._frames_cb, qos.best_effort(profile)
+        )
+        self._qos_timer.cancel()
+        self._node.get_logger().warning(
+            f'{self.frames_topic} has a best-effort publisher: subscribed best effort '
+            '(blocks lost on the way are reported as gaps)'
         )
 
     @property

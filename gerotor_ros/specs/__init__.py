@@ -65,6 +65,8 @@ def node_params(node: str, files: Sequence[str | Path] = ()) -> dict[str, Any]:
     values: dict[str, Any] = {}
     for path in files:
         values.update(load_params_file(path, node, NODE_SPECS))
+    # ROS 2's standard QoS overrides are the middleware's (rclpy checks them), not ours.
+    values = {k: v for k, v in values.items() if not k.startswith('qos_overrides.')}
     validated = specs.validate(values)
     check_together(node, validated)
     return validated

@@ -79,18 +79,27 @@ def _rule_specs(rule: str) -> list[ParamSpec]:
     d = _DEFAULTS[rule]
     return [
         ParamSpec(f'{rule}.indicator', d['indicator'], '', f'Feature of monitor/<channel> watched by the {rule} rule'),
-        ParamSpec(f'{rule}.alert', d['alert'], d['unit'], 'Alert (WARN) threshold', 0.0, 1e9),
-        ParamSpec(f'{rule}.danger', d['danger'], d['unit'], 'Danger (ERROR) threshold', 0.0, 1e9),
-        ParamSpec(f'{rule}.hysteresis', 0.2, '', 'Fraction below a threshold needed to leave its level', 0.0, 0.95),
-        ParamSpec(f'{rule}.enter_delay_s', d['enter_delay'], 's', 'Time a higher level must persist before it is entered', 0.0, 3600.0),
-        ParamSpec(f'{rule}.leave_delay_s', 2.0, 's', 'Time a lower level must persist before it is entered', 0.0, 3600.0),
-        ParamSpec(f'{rule}.min_speed_rpm', d['min_speed'], 'rpm', 'Rule active from this input speed', 0.0, 1e5),
-        ParamSpec(f'{rule}.max_speed_rpm', 100000.0, 'rpm', 'Rule active up to this input speed', 0.0, 1e5),
-        ParamSpec(f'{rule}.latch', False, '', 'Alarms stay until acknowledged'),
+        ParamSpec(f'{rule}.enabled', True, '', 'The rule judges (false: it stays OK, reported as disabled)', read_only=False),
+        ParamSpec(f'{rule}.alert', d['alert'], d['unit'], 'Alert (WARN) threshold', 0.0, 1e9, read_only=False),
+        ParamSpec(f'{rule}.danger', d['danger'], d['unit'], 'Danger (ERROR) threshold', 0.0, 1e9, read_only=False),
+        ParamSpec(f'{rule}.hysteresis', 0.2, '', 'Fraction below a threshold needed to leave its level', 0.0, 0.95, read_only=False),
+        ParamSpec(f'{rule}.enter_delay_s', d['enter_delay'], 's', 'Time a higher level must persist before it is entered', 0.0, 3600.0, read_only=False),
+        ParamSpec(f'{rule}.leave_delay_s', 2.0, 's', 'Time a lower level must persist before it is entered', 0.0, 3600.0, read_only=False),
+        ParamSpec(f'{rule}.min_speed_rpm', d['min_speed'], 'rpm', 'Rule active from this input speed', 0.0, 1e5, read_only=False),
+        ParamSpec(f'{rule}.max_speed_rpm', 100000.0, 'rpm', 'Rule active up to this input speed', 0.0, 1e5, read_only=False),
+        ParamSpec(f'{rule}.latch', False, '', 'Alarms stay until acknowledged', read_only=False),
         ParamSpec(f'{rule}.baseline_s', 0.0, 's', 'Learn a per-speed baseline for this long; thresholds become ratios (0 = off)', 0.0, 1e6),
-        ParamSpec(f'{rule}.baseline_alert', 2.0, '', 'With baseline_file: alert at this ratio to the healthy level of the speed bin', 0.0, 1e9),
-        ParamSpec(f'{rule}.baseline_danger', 4.0, '', 'With baseline_file: danger at this ratio to the healthy level of the speed bin', 0.0, 1e9),
+        ParamSpec(f'{rule}.baseline_alert', 2.0, '', 'With baseline_file: alert at this ratio to the healthy level of the speed bin', 0.0, 1e9, read_only=False),
+        ParamSpec(f'{rule}.baseline_danger', 4.0, '', 'With baseline_file: danger at this ratio to the healthy level of the speed bin', 0.0, 1e9, read_only=False),
     ]  # fmt: skip
+
+
+RUN_TIME_RULE_KEYS = (
+    'enabled', 'alert', 'danger', 'hysteresis', 'enter_delay_s', 'leave_delay_s',
+    'min_speed_rpm', 'max_speed_rpm', 'latch', 'baseline_alert', 'baseline_danger',
+)  # fmt: skip
+"""Rule settings the detector applies while it runs (``ros2 param set``): the rule's state
+(level, delay clocks, baseline) is kept, the next frame is judged with the new settings."""
 
 
 DETECTOR_SPECS = ParamSet(
@@ -127,6 +136,7 @@ def rule_config(rule: str, values: dict[str, Any]) -> RuleConfig:
         min_speed_rpm=v['min_speed_rpm'],
         max_speed_rpm=v['max_speed_rpm'],
         latch=v['latch'],
+        enabled=v['enabled'],
         baseline_s=v['baseline_s'],
         baseline_alert=v['baseline_alert'],
         baseline_danger=v['baseline_danger'],

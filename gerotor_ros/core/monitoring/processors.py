@@ -484,6 +484,17 @@ class AlarmProcessor:
         """Return the rule of a status name (``gerotor/cavitation``) or a rule name."""
         return self.rules[name.split('/', 1)[-1]]
 
+    def configure_rule(self, rule: str, settings: Mapping[str, Any]) -> None:
+        """Change settings of rule ``rule`` (RuleConfig field names); its state stays.
+
+        Raises
+        ------
+        ParameterError
+            If the settings do not fit together (the detector checked them before).
+        """
+        target = self.rules[rule]
+        target.config = dataclasses.replace(target.config, **settings)
+
     def add_frame(self, stamp_ns: int, values: Mapping[str, float]) -> list[Transition]:
         """Judge one frame of the detector channel's features (``speed_rpm`` among them).
 
