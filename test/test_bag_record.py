@@ -178,3 +178,31 @@ def test_the_player_republishes_a_bag_with_its_timing_and_clock(launch, ros_clie
     assert len(clocks) >= 50
     stamps = [c.clock.sec * 10**9 + c.clock.nanosec for c in clocks]
     assert stamps == sorted(stamps)
+
+
+def test_a_split_recording_is_one_bag_that_rosbags_reads_whole(launch, ros_client, tmp_path):
+    from rosbags.rosbag2 import Reader
+
+    from gerotor_ros.bag.info import bag_info
+
+    bag = tmp_path / 'split'
+    recorder = launch('recorder', '-p', f'output:={bag}', '-p', 'split_duration_s:=1.0')
+    _wait_nodes(ros_client, {'/gerotor/recorder'}, [recorder])
+    _run_source(ros_client, launch, 3.0, subscribers=1)
+    ros_client.spin_for(0.5)
+    assert recorder.stop() == 0, recorder.stderr
+    # One directory, as rosbag2 writes a split bag: several storage files, one metadata.yaml.
+    assert [p.name for p in tmp_path.iterdir() if p.name.startswith('split')] == ['split']
+    files = sorted(p.name for p in bag.glob('*.mcap'))
+    assert len(files) >= 3 and not (bag / '.writing').exists(), files
+    import yaml
+
+    meta = yaml.safe_load((bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+    assert sorted(meta['relative_file_paths']) == files
+    with Reader(bag) as reader:  # rosbags alone, pointed at the bag
+        frames = sum(1 for c, _, _ in reader.messages() if c.topic == '/gerotor/daq/frames')
+        listed = sum(c.msgcount for c in reader.connections if c.topic == '/gerotor/daq/frames')
+    assert frames == listed == 150  # 3 s at 50 blocks/s
+    info = bag_info(bag)
+    assert info['topics']['/gerotor/daq/frames']['count'] == 150
+    assert info['gaps'] == [] and info['problems'] == []

@@ -82,6 +82,10 @@ def test_bags_are_found_by_directory_glob_and_recursion_split_parts_belong_to_th
     # A later part of a split pumpA recording, as the recorder writes it.
     shutil.copytree(fleet / 'rig1/pumpA', fleet / 'rig1/pumpA_1')
     (fleet / 'notes').mkdir()
+    # A part still being written (recorder running or killed) belongs to its bag.
+    unfinished = fleet / 'rig2/pumpC/.writing/pumpC_1'
+    unfinished.mkdir(parents=True)
+    shutil.copy(next((fleet / 'rig2/pumpC').glob('*.mcap')), unfinished / 'pumpC_1.mcap')
     found = find_bags([str(fleet)], recursive=True)
     assert [p.relative_to(fleet).as_posix() for p in found] == [
         'rig1/pumpA', 'rig1/pumpB', 'rig2/pumpC',

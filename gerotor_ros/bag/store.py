@@ -1,12 +1,18 @@
 """Write and read rosbag2 bags (MCAP by default, sqlite3 on request) with rosbags.
 
 Reading is a time-ordered stream of (topic, msgtype, timestamp_ns, raw CDR) that never loads
-a bag whole. A bag directory without ``metadata.yaml`` (its writer was killed) is read from
-its MCAP file up to the last complete record, with a warning.
+a bag whole. A split recording is one bag directory with several storage files listed in
+its ``metadata.yaml``, as rosbag2 writes it. A storage file that ``metadata.yaml`` does not
+list (its writer was killed, or metadata.yaml is damaged) is read up to its last complete
+record, with a warning. Bags of earlier versions, split into sibling directories (``bag``,
+``bag_1``, ...), are read as one too.
 """
 
 from __future__ import annotations
 
+import heapq
+import re
+import shutil
 import sqlite3
 import struct
 import time
@@ -14,6 +20,8 @@ from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
+
+import yaml
 
 from gerotor_ros.bag.errors import BagError
 
@@ -59,7 +67,9 @@ class BagWriter:
     Parameters
     ----------
     path : Path
-        Bag directory to create (split parts are ``path``, ``path_1``, ``path_2``, ...).
+        Bag directory to create. Split parts are storage files in it (``path.name.mcap``,
+        ``path.name_1.mcap``, ...), each listed in its ``metadata.yaml`` once complete; a
+        part being written is in ``.writing/`` until then.
     storage : str
         ``'mcap'`` (default) or ``'sqlite3'``.
     split_size_bytes, split_duration_s : float
@@ -102,14 +112,18 @@ class BagWriter:
         """Messages per topic that arrived while writing was impossible."""
         self.resumed = 0
         self._retry_at = 0.0
-        self._next_part = len(bag_parts(self.base)) if append and self.base.exists() else 0
+        self._next_part = _next_part_number(self.base) if append and self.base.exists() else 0
+        self._part_path: Path | None = None
         self._open_part()
 
     def _open_part(self) -> None:
         from rosbags.rosbag2 import StoragePlugin, Writer
 
         k = self._next_part
-        path = self.base if k == 0 else self.base.with_name(f'{self.base.name}_{k}')
+        # The first part is written in place (a bag that is never split looks as rosbag2's);
+        # later ones beside it and moved in when complete, so that metadata.yaml only ever
+        # lists whole files.
+        path = self.base if k == 0 else self.base / WRITING / f'{self.base.name}_{k}'
         self._next_part += 1
         if path.exists():
             raise BagError(f'bag {path} exists already; choose another output')
@@ -125,6 +139,7 @@ class BagWriter:
         except WriterError as exc:
             raise BagError(f'cannot create bag {path}: {exc}') from None
         self._writer = writer
+        self._part_path = path
         self.parts.append(path)
         self._connections: dict[str, Any] = {}
         self._bytes = 0
@@ -207,7 +222,7 @@ class BagWriter:
             self.split_duration_ns and timestamp_ns - self._first_ns >= self.split_duration_ns
         )
         if over_size or over_time:
-            self._writer.close()
+            self._close_part()
             latched = [m for t, m in self._last.items() if t in self._latched]
             self._open_part()
             for msg in latched:  # every part is self-contained: repeat the latched messages
@@ -222,11 +237,26 @@ class BagWriter:
         if topic in self._latched:
             self._last[topic] = RawMessage(topic, self._types[topic], timestamp_ns, bytes(data))
 
+    def _close_part(self) -> None:
+        """Finish the current part; a later part joins the bag's directory and metadata."""
+        self._writer.close()
+        self._writer = None
+        path = self._part_path
+        if path is None or path == self.base:
+            return
+        storage = [f for f in path.iterdir() if f.suffix in STORAGE_SUFFIXES]
+        for f in storage:
+            f.replace(self.base / f.name)
+        _merge_metadata(self.base, path / 'metadata.yaml')
+        shutil.rmtree(path, ignore_errors=True)
+        if not any((self.base / WRITING).iterdir()):
+            (self.base / WRITING).rmdir()
+
     def close(self) -> None:
-        """Finish the current part (writes metadata.yaml)."""
+        """Finish the current part (the bag's metadata.yaml lists it)."""
         if self._writer is not None:
             try:
-                self._writer.close()
+                self._close_part()
             except (OSError, sqlite3.Error) as exc:
                 self.failed = f'{_why(exc)} closing {self.parts[-1]}'
             self._writer = None
@@ -246,17 +276,94 @@ RETRY_S = 1.0
 rated stream, frames + truth + encoder): a hard kill loses at most that much."""
 
 
-def bag_parts(path: Path) -> list[Path]:
-    """Return the parts of a (possibly split) bag: ``path`` and ``path_1``, ``path_2``, ..."""
+WRITING = '.writing'
+"""Subdirectory of a bag where parts after the first are written until complete."""
+
+STORAGE_SUFFIXES = ('.mcap', '.db3')
+
+_PART_NUMBER = re.compile(r'_([0-9]+)$')
+
+
+def bag_directories(path: Path) -> list[Path]:
+    """Return the directories of a bag: ``path``, and the sibling parts of older versions."""
     path = Path(path)
     if not path.exists():
         raise BagError(f'no bag at {path}')
-    parts = [path]
+    directories = [path]
     k = 1
-    while path.with_name(f'{path.name}_{k}').exists():
-        parts.append(path.with_name(f'{path.name}_{k}'))
+    while path.with_name(f'{path.name}_{k}').is_dir():
+        directories.append(path.with_name(f'{path.name}_{k}'))
         k += 1
-    return parts
+    return directories
+
+
+def _part_number(directory: Path, file: Path) -> int:
+    """Return the part number of a storage file (``name`` 0, ``name_k`` k)."""
+    match = _PART_NUMBER.search(file.stem)
+    return int(match.group(1)) if match and file.stem != directory.name else 0
+
+
+def _storage_files(directory: Path) -> list[Path]:
+    """Return the storage files of one bag directory, in part order (unfinished ones too)."""
+    files = [f for f in directory.iterdir() if f.is_file() and f.suffix in STORAGE_SUFFIXES]
+    writing = directory / WRITING
+    if writing.is_dir():
+        files += [f for f in writing.glob('*/*') if f.is_file() and f.suffix in STORAGE_SUFFIXES]
+    return sorted(files, key=lambda f: (_part_number(directory, f), f.name))
+
+
+def bag_parts(path: Path) -> list[Path]:
+    """Return every storage file of a bag, in part order (listed and unfinished ones)."""
+    return [f for d in bag_directories(path) for f in _storage_files(d)]
+
+
+def _next_part_number(base: Path) -> int:
+    numbers = [_part_number(base, f) for f in _storage_files(base)]
+    return max(numbers) + 1 if numbers else 1
+
+
+def _listed_files(directory: Path) -> list[str] | None:
+    """Return the storage files metadata.yaml lists (None: no readable metadata.yaml)."""
+    try:
+        info = yaml.safe_load((directory / 'metadata.yaml').read_text())
+        return [Path(p).name for p in info['rosbag2_bagfile_information']['relative_file_paths']]
+    except (OSError, yaml.YAMLError, KeyError, TypeError, UnicodeDecodeError):
+        return None
+
+
+def _merge_metadata(base: Path, part_metadata: Path) -> None:
+    """Add a finished part (its own metadata.yaml) to the bag's metadata.yaml, atomically."""
+    new = yaml.safe_load(part_metadata.read_text())['rosbag2_bagfile_information']
+    try:
+        old = yaml.safe_load((base / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+    except (OSError, yaml.YAMLError, KeyError, TypeError, UnicodeDecodeError):
+        old = None  # the first part was cut short: it is read as unfinished
+    merged = dict(new)
+    if old is not None:
+        merged = dict(old)
+        start = min(old['starting_time']['nanoseconds_since_epoch'],
+                    new['starting_time']['nanoseconds_since_epoch'])  # fmt: skip
+        end = max(
+            old['starting_time']['nanoseconds_since_epoch'] + old['duration']['nanoseconds'],
+            new['starting_time']['nanoseconds_since_epoch'] + new['duration']['nanoseconds'],
+        )
+        merged['starting_time'] = {'nanoseconds_since_epoch': start}
+        merged['duration'] = {'nanoseconds': end - start}
+        merged['message_count'] = old['message_count'] + new['message_count']
+        merged['relative_file_paths'] = old['relative_file_paths'] + new['relative_file_paths']
+        merged['files'] = (old.get('files') or []) + (new.get('files') or [])
+        topics = {t['topic_metadata']['name']: dict(t) for t in old['topics_with_message_count']}
+        for t in new['topics_with_message_count']:
+            name = t['topic_metadata']['name']
+            if name in topics:
+                topics[name]['message_count'] += t['message_count']
+            else:
+                topics[name] = dict(t)
+        merged['topics_with_message_count'] = list(topics.values())
+    target = base / 'metadata.yaml'
+    scratch = base / 'metadata.yaml.tmp'
+    scratch.write_text(yaml.safe_dump({'rosbag2_bagfile_information': merged}, sort_keys=False))
+    scratch.replace(target)
 
 
 @dataclass
@@ -277,19 +384,12 @@ class BagContents:
         return (self.end_ns - self.start_ns) * 1e-9
 
 
-def _read_recovered_mcap(part: Path, contents: BagContents) -> Iterator[RawMessage]:
+def _read_recovered_mcap(file: Path, contents: BagContents) -> Iterator[RawMessage]:
     from mcap.exceptions import McapError
     from mcap.records import Channel, Message, Schema
     from mcap.stream_reader import StreamReader
 
-    files = sorted(part.glob('*.mcap'))
-    if not files:
-        raise BagError(f'{part} has neither metadata.yaml nor an MCAP file: not a bag')
-    if not (part / 'metadata.yaml').exists():
-        contents.problems.append(
-            f'{part} has no metadata.yaml (the recorder was killed?): read from {files[0].name} '
-            'up to its last complete record'
-        )
+    files = [file]
     schemas: dict[int, str] = {}
     channels: dict[int, tuple[str, str]] = {}
     with files[0].open('rb') as handle:
@@ -310,18 +410,12 @@ def _read_recovered_mcap(part: Path, contents: BagContents) -> Iterator[RawMessa
             )
 
 
-def _read_recovered_sqlite(part: Path, contents: BagContents) -> Iterator[RawMessage]:
+def _read_recovered_sqlite(db: Path, contents: BagContents) -> Iterator[RawMessage]:
     """Read the committed messages of a sqlite3 part whose recorder was killed.
 
     Opening the database lets SQLite roll back the transaction the recorder had open (its
     journal), as any reader of the file would: what was committed stays.
     """
-    db = sorted(part.glob('*.db3'))[0]
-    if not (part / 'metadata.yaml').exists():
-        contents.problems.append(
-            f'{part} has no metadata.yaml (the recorder was killed?): read the committed '
-            f'messages of {db.name}'
-        )
     try:
         conn = sqlite3.connect(db)
         try:
@@ -354,20 +448,9 @@ def read_messages(
     BagError
         If the path is not a bag.
     """
-    from rosbags.rosbag2 import Reader
-    from rosbags.rosbag2.errors import ReaderError
-
     contents = contents if contents is not None else BagContents()
-    for part in bag_parts(path):
-        if not (part / 'metadata.yaml').exists():
-            stream: Iterator[RawMessage] = (
-                _read_recovered_sqlite(part, contents)
-                if list(part.glob('*.db3')) and not list(part.glob('*.mcap'))
-                else _read_recovered_mcap(part, contents)
-            )
-        else:
-            stream = _read_part(part, topics, contents, Reader, ReaderError)
-        for msg in stream:
+    for directory in bag_directories(path):
+        for msg in _read_directory(directory, topics, contents):
             if topics is not None and msg.topic not in topics:
                 continue
             contents.topics.setdefault(msg.topic, msg.msgtype)
@@ -379,36 +462,72 @@ def read_messages(
             yield msg
 
 
-def _read_part(
-    part: Path,
-    topics: Sequence[str] | None,
-    contents: BagContents,
-    reader_cls: Any,
-    error_cls: Any,
+def _read_directory(
+    directory: Path, topics: Sequence[str] | None, contents: BagContents
 ) -> Iterator[RawMessage]:
+    """Yield one bag directory's messages: its listed files, then merged in, unlisted ones."""
+    files = _storage_files(directory)
+    listed = _listed_files(directory)
+    streams: list[Iterator[RawMessage]] = []
+    if listed is not None and listed and all((directory / n).exists() for n in listed):
+        streams.append(_read_listed(directory, topics, contents))
+    else:
+        if (directory / 'metadata.yaml').exists():
+            contents.problems.append(
+                f'{directory}/metadata.yaml does not open or names missing files; its storage '
+                'files are read as they are'
+            )
+        listed = []
+    unlisted = [f for f in files if f.parent != directory or f.name not in listed]
+    if not streams and not unlisted:
+        raise BagError(f'{directory} has neither metadata.yaml nor a storage file: not a bag')
+    has_metadata = (directory / 'metadata.yaml').exists()
+    for file in unlisted:
+        name = file.relative_to(directory)
+        contents.problems.append(
+            f'{name} is not listed in metadata.yaml (its writer was cut short?): read up to its '
+            'last complete record'
+            if has_metadata
+            else f'{directory} has no metadata.yaml (the recorder was killed?): {name} read up '
+            'to its last complete record'
+        )
+        streams.append(
+            _read_recovered_sqlite(file, contents)
+            if file.suffix == '.db3'
+            else _read_recovered_mcap(file, contents)
+        )
+    # Each stream is in time order; parts of one recording follow each other in time.
+    yield from heapq.merge(*streams, key=lambda m: m.timestamp_ns)
+
+
+def _read_listed(
+    directory: Path, topics: Sequence[str] | None, contents: BagContents
+) -> Iterator[RawMessage]:
+    """Yield the messages of the files metadata.yaml lists, with rosbags' reader."""
+    from rosbags.rosbag2 import Reader
+    from rosbags.rosbag2.errors import ReaderError
+
     try:
-        reader = reader_cls(part)
+        reader = Reader(directory)
         reader.open()
-    except (error_cls, UnicodeDecodeError, ValueError) as exc:
-        # A damaged metadata.yaml (not UTF-8, not YAML) does not open either; the storage
-        # file beside it is read as after a killed recorder.
-        if list(part.glob('*.db3')) and not list(part.glob('*.mcap')):
-            contents.problems.append(f'{part} does not open ({exc}); reading its database')
-            yield from _read_recovered_sqlite(part, contents)
-            return
-        if list(part.glob('*.mcap')):
-            # A truncated MCAP (no summary) does not open; its complete records still read.
-            contents.problems.append(f'{part} does not open ({exc}); recovering what is readable')
-            yield from _read_recovered_mcap(part, contents)
-            return
-        raise BagError(f'cannot open bag {part}: {exc}') from None
+    except (ReaderError, UnicodeDecodeError, ValueError) as exc:
+        # A truncated MCAP (no summary) does not open; its complete records still read.
+        contents.problems.append(f'{directory} does not open ({exc}); recovering what is readable')
+        for name in _listed_files(directory) or []:
+            file = directory / name
+            yield from (
+                _read_recovered_sqlite(file, contents)
+                if file.suffix == '.db3'
+                else _read_recovered_mcap(file, contents)
+            )
+        return
     try:
         conns = [c for c in reader.connections if topics is None or c.topic in topics]
         try:
             for conn, timestamp, data in reader.messages(connections=conns):
                 yield RawMessage(conn.topic, conn.msgtype, timestamp, data)
         except Exception as exc:  # a truncated storage file surfaces as various errors
-            contents.problems.append(f'{part}: reading stopped early: {exc}')
+            contents.problems.append(f'{directory}: reading stopped early: {exc}')
     finally:
         reader.close()
 
@@ -416,18 +535,18 @@ def _read_part(
 def topic_types(path: Path) -> dict[str, str]:
     """Return topic -> message type of a bag from its metadata (no message is read).
 
-    Parts without metadata (a killed recorder) contribute nothing; their topics appear while
+    Unlisted files (a killed recorder) contribute nothing; their topics appear while
     reading.
     """
     from rosbags.rosbag2 import Reader
     from rosbags.rosbag2.errors import ReaderError
 
     types: dict[str, str] = {}
-    for part in bag_parts(path):
-        if not (part / 'metadata.yaml').exists():
+    for directory in bag_directories(path):
+        if not (directory / 'metadata.yaml').exists():
             continue
         try:
-            with Reader(part) as reader:
+            with Reader(directory) as reader:
                 types.update({c.topic: c.msgtype for c in reader.connections})
         except (ReaderError, UnicodeDecodeError, ValueError):
             continue

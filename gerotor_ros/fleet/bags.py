@@ -12,8 +12,7 @@ from typing import Any
 import yaml
 
 from gerotor_ros.bag.errors import BagError
-
-STORAGE_SUFFIXES = ('.mcap', '.db3')
+from gerotor_ros.bag.store import STORAGE_SUFFIXES, WRITING
 
 FINGERPRINT_BYTES = 1 << 20
 """Bytes read from the start and from the end of each storage file for its fingerprint."""
@@ -70,7 +69,8 @@ def find_bags(patterns: Sequence[str], recursive: bool = False) -> list[Path]:
                 raise BagError(f'{match} is not a bag directory (give --recursive to search it)')
             elif len(matches) == 1:
                 raise BagError(f'{match} is not a bag directory')
-    bags = sorted(p for p in found if not _is_split_part(p))
+    # A recorder's unfinished part (BAG/.writing/...) is part of BAG, not a bag.
+    bags = sorted(p for p in found if not _is_split_part(p) and WRITING not in p.parts)
     if not bags:
         raise BagError(f'no bag in {" ".join(patterns)}')
     return bags
