@@ -52,6 +52,9 @@ def test_a_rosbags_only_bag_is_replayed_with_the_right_speed_and_levels(tmp_path
     assert report['alerts'] == [] and report['gaps'] == [] and report['problems'] == []
     page = (tmp_path / 'rep' / 'report.html').read_text()
     assert page.count('data:image/png;base64,') == 3
+    # Every value with its unit, the alarm colours explained.
+    assert '<th>unit</th>' in page and '<td>rms1</td><td>m/s^2</td>' in page
+    assert 'WARN</span> = alert level' in page and 'ERROR</span> = danger level' in page
 
 
 def test_a_bag_without_daq_info_is_refused_with_a_clear_message(tmp_path):

@@ -20,6 +20,10 @@ from gerotor_ros.specs import MonitoringParams
 SCHEMA_VERSION = 1
 COMPARED = ('rms_overall', 'rms0', 'rms1', 'rms2', 'mesh_h1', 'mesh_h2', 'mesh_h3', 'dba')
 
+ALARM_LEGEND = {'WARN': ('tab:orange', 'alert level'), 'ERROR': ('tab:red', 'danger level')}
+ALARM_COLOURS = {level: colour for level, (colour, _) in ALARM_LEGEND.items()}
+_CSS = {'WARN': '#ff7f0e', 'ERROR': '#d62728'}  # matplotlib's tab:orange and tab:red
+
 
 def _clean(value: Any) -> Any:
     """Return ``value`` with NaN/inf replaced by None (valid JSON)."""
@@ -102,30 +106,31 @@ def _figures(measured: PipelineResult, model: PipelineResult | None, out: Path) 
     import matplotlib.pyplot as plt
 
     paths = []
-    vib = [n for n in measured.channels if n != 'mic'] or list(measured.channels)
-    name = vib[0]
-    m = measured.channels[name]
-    fig, ax = plt.subplots(figsize=(10, 4))
-    if m.power is not None and m.freqs is not None:
-        ax.semilogy(
-            m.freqs / 1e3, np.sqrt(2 * m.power / max(m.spectra, 1)), label='measured (bag)'
-        )
-    sim = model.channels.get(name) if model else None
-    if sim is not None and sim.power is not None and sim.freqs is not None:
-        amplitude = np.sqrt(2 * sim.power / max(sim.spectra, 1))
-        ax.semilogy(sim.freqs / 1e3, amplitude, label='model', alpha=0.7)
-    ax.set(
-        xlabel='frequency (kHz)',
-        ylabel=f'{name} amplitude',
-        title=f'{name} spectrum: bag vs model',
-        xlim=(0, 12),
-    )
-    ax.legend()
+    names = list(measured.channels)
+    units = {c.name: c.unit for c in measured.info.channels}
+    # One amplitude spectrum per analysed channel, bag and model on the same axes.
+    fig, axes = plt.subplots(len(names), 1, figsize=(10, 2.6 * len(names) + 0.6), squeeze=False)
+    top = 0.45 * measured.info.sample_rate_hz / 1e3
+    for ax, channel in zip(axes[:, 0], names):
+        summary = measured.channels[channel]
+        if summary.power is not None and summary.freqs is not None:
+            amplitude = np.sqrt(2 * summary.power / max(summary.spectra, 1))
+            ax.semilogy(summary.freqs / 1e3, amplitude, label='measured (bag)')
+        sim = model.channels.get(channel) if model else None
+        if sim is not None and sim.power is not None and sim.freqs is not None:
+            amplitude = np.sqrt(2 * sim.power / max(sim.spectra, 1))
+            ax.semilogy(sim.freqs / 1e3, amplitude, label='model', alpha=0.7)
+        ax.set(ylabel=f'{channel} ({units.get(channel, "")})', xlim=(0, min(12.0, top)))
+        ax.set_title(f'{channel}: amplitude spectrum, bag vs model', fontsize=10)
+        ax.legend(fontsize=8, loc='upper right')
+    axes[-1, 0].set_xlabel('frequency (kHz)')
     fig.tight_layout()
     paths.append(out / 'spectra.png')
     fig.savefig(paths[-1], dpi=100)
     plt.close(fig)
 
+    name = next((n for n in names if units.get(n) != 'Pa'), names[0])
+    m = measured.channels[name]
     fig, axes = plt.subplots(1, 3, figsize=(13, 3.8))
     for ax, shaft in zip(axes, ('input', 'idle', 'output')):
         rec = m.tsa.get(shaft)
@@ -143,7 +148,8 @@ def _figures(measured: PipelineResult, model: PipelineResult | None, out: Path) 
                 label='model',
                 alpha=0.7,
             )
-        ax.set(xlabel=f'{shaft} shaft angle (deg)', title=f'TSA {shaft}')
+        ax.set(xlabel=f'{shaft} shaft angle (deg)', ylabel=f'{name} ({units.get(name, "")})',
+               title=f'TSA of {name}, {shaft} shaft')  # fmt: skip
         ax.legend(fontsize=8)
     fig.tight_layout()
     paths.append(out / 'tsa.png')
@@ -154,25 +160,30 @@ def _figures(measured: PipelineResult, model: PipelineResult | None, out: Path) 
     if measured.speeds:
         axes[0].plot([s[0] for s in measured.speeds], [s[1] for s in measured.speeds])
     axes[0].set(ylabel='input speed (rpm)', title='operating point and alerts (bag time)')
-    colors = {'WARN': 'tab:orange', 'ERROR': 'tab:red'}
-    names = sorted({a['name'] for a in measured.alerts}) or [
+    rows = sorted({a['name'] for a in measured.alerts}) or [
         'gerotor/cavitation',
         'gerotor/backlash_impact',
     ]
     for a in measured.alerts:
-        row = names.index(a['name'])
         axes[1].barh(
-            row,
+            rows.index(a['name']),
             (a['end_s'] or measured.duration_s) - a['start_s'],
             left=a['start_s'],
-            color=colors[a['level']],
+            color=ALARM_COLOURS[a['level']],
         )
     for g in measured.gaps:
         axes[1].axvspan(g['start_s'], g['start_s'] + g['missing_s'], color='grey', alpha=0.4)
+    from matplotlib.patches import Patch
+
+    legend = [Patch(color=c, label=f'{level} ({meaning})')
+              for level, (c, meaning) in ALARM_LEGEND.items()]  # fmt: skip
+    legend.append(Patch(color='grey', alpha=0.4, label='gap (samples lost)'))
+    axes[1].legend(handles=legend, fontsize=8, loc='upper left', ncol=3)
     axes[1].set(
-        yticks=range(len(names)),
-        yticklabels=names,
-        xlabel='time (s)',
+        yticks=range(len(rows)),
+        yticklabels=rows,
+        ylim=(-0.6, len(rows) + 0.4),
+        xlabel='time from the first sample (s)',
         xlim=(0, max(measured.duration_s, 1e-3)),
     )
     fig.tight_layout()
@@ -193,19 +204,27 @@ def write_report(
     out.mkdir(parents=True, exist_ok=True)
     (out / 'report.json').write_text(json.dumps(document, indent=2) + '\n')
     figures = _figures(measured, model, out)
+    units = {c['name']: c['unit'] for c in document['stream']['channels']}
     rows = []
     for channel, values in document['comparison'].items():
         for key, v in values.items():
             ratio = (
                 f'{v["measured_over_model"]:.3g}' if v['measured_over_model'] is not None else '-'
             )
+            unit = 'dBA' if key == 'dba' else units.get(channel, '')
             rows.append(
-                f'<tr><td>{channel}</td><td>{key}</td><td>{v["measured"]:.4g}</td><td>{v["model"]:.4g}</td><td>{ratio}</td></tr>'
+                f'<tr><td>{channel}</td><td>{key}</td><td>{unit}</td><td>{v["measured"]:.4g}</td>'
+                f'<td>{v["model"]:.4g}</td><td>{ratio}</td></tr>'
             )
     alerts = ''.join(
-        f'<tr><td>{html.escape(a["name"])}</td><td>{a["level"]}</td><td>{a["start_s"]:.2f}</td>'
+        f'<tr><td>{html.escape(a["name"])}</td>'
+        f'<td style="color:{_CSS[a["level"]]}">{a["level"]}</td><td>{a["start_s"]:.2f}</td>'
         f'<td>{_seconds(a["end_s"])}</td></tr>'
         for a in document['alerts']
+    )
+    legend = ', '.join(
+        f'<span style="color:{_CSS[level]}">&#9632; {level}</span> = {meaning}'
+        for level, (_, meaning) in ALARM_LEGEND.items()
     )
     images = ''.join(
         f'<h2>{html.escape(p.stem)}</h2><img alt="{p.stem}" src="data:image/png;base64,{base64.b64encode(p.read_bytes()).decode()}">'
@@ -223,9 +242,11 @@ td,th{{border:1px solid #ccc;padding:3px 8px}}img{{max-width:100%}}</style></hea
 <p>{document['duration_s']:.1f} s, {document['stream']['sample_rate_hz']:g} Hz, channels
 {', '.join(c['name'] for c in document['stream']['channels'])} (source {document['stream']['source']}).
 {_operating_text(op, document['model'])}</p>
-<h2>Measured and simulated</h2><table><tr><th>channel</th><th>value</th><th>bag</th><th>model</th><th>bag / model</th></tr>
+<h2>Measured and simulated</h2><table><tr><th>channel</th><th>value</th><th>unit</th>
+<th>bag</th><th>model</th><th>bag / model (-)</th></tr>
 {''.join(rows)}</table>
-<h2>Alerts</h2><table><tr><th>status</th><th>level</th><th>start (s)</th><th>end (s)</th></tr>{alerts}</table>
+<h2>Alerts</h2><p>{legend}; times from the first sample of the bag.</p>
+<table><tr><th>status</th><th>level</th><th>start (s)</th><th>end (s)</th></tr>{alerts}</table>
 <h2>Problems met</h2><ul>{problems}</ul>
 {images}
 </body></html>
