@@ -90,13 +90,18 @@ def test_a_recorded_run_holds_every_message_reads_without_project_code_and_repla
             assert replay[stamp][key] == pytest.approx(value, rel=1e-9, abs=1e-12), key
 
 
-def test_sqlite3_storage_works_too(launch, ros_client, tmp_path):
-    bag = tmp_path / 'sq'
-    recorder = launch('recorder', '-p', f'output:={bag}', '-p', 'storage:=sqlite3')
+def _record(launch, ros_client, bag, seconds, *params):
+    """Record ``seconds`` of sim_rig into ``bag`` with recorder ``params``; stop it cleanly."""
+    recorder = launch('recorder', '-p', f'output:={bag}', *params)
     _wait_nodes(ros_client, {'/gerotor/recorder'}, [recorder])
-    _run_source(ros_client, launch, 1.0, subscribers=1)
+    _run_source(ros_client, launch, seconds, subscribers=1)
     ros_client.spin_for(0.5)
     assert recorder.stop(signal.SIGINT) == 0, recorder.stderr
+
+
+def test_sqlite3_storage_works_too(launch, ros_client, tmp_path):
+    bag = tmp_path / 'sq'
+    _record(launch, ros_client, bag, 1.0, '-p', 'storage:=sqlite3')
     assert list(bag.glob('*.db3'))
     from gerotor_ros.bag.info import bag_info
 
@@ -186,11 +191,7 @@ def test_a_split_recording_is_one_bag_that_rosbags_reads_whole(launch, ros_clien
     from gerotor_ros.bag.info import bag_info
 
     bag = tmp_path / 'split'
-    recorder = launch('recorder', '-p', f'output:={bag}', '-p', 'split_duration_s:=1.0')
-    _wait_nodes(ros_client, {'/gerotor/recorder'}, [recorder])
-    _run_source(ros_client, launch, 3.0, subscribers=1)
-    ros_client.spin_for(0.5)
-    assert recorder.stop() == 0, recorder.stderr
+    _record(launch, ros_client, bag, 3.0, '-p', 'split_duration_s:=1.0')
     # One directory, as rosbag2 writes a split bag: several storage files, one metadata.yaml.
     assert [p.name for p in tmp_path.iterdir() if p.name.startswith('split')] == ['split']
     files = sorted(p.name for p in bag.glob('*.mcap'))

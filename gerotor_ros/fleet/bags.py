@@ -12,7 +12,7 @@ from typing import Any
 import yaml
 
 from gerotor_ros.bag.errors import BagError
-from gerotor_ros.bag.store import STORAGE_SUFFIXES, WRITING
+from gerotor_ros.bag.store import STORAGE_SUFFIXES, WRITING, bag_directories
 
 FINGERPRINT_BYTES = 1 << 20
 """Bytes read from the start and from the end of each storage file for its fingerprint."""
@@ -76,15 +76,6 @@ def find_bags(patterns: Sequence[str], recursive: bool = False) -> list[Path]:
     return bags
 
 
-def _parts(bag: Path) -> list[Path]:
-    parts = [bag]
-    k = 1
-    while bag.with_name(f'{bag.name}_{k}').is_dir():
-        parts.append(bag.with_name(f'{bag.name}_{k}'))
-        k += 1
-    return parts
-
-
 def fingerprint(bag: Path) -> str:
     """Return a fingerprint of the bag's content (16 hex digits).
 
@@ -94,7 +85,7 @@ def fingerprint(bag: Path) -> str:
     hundreds of one-hour bags quick, where hashing everything would read them all again.
     """
     digest = hashlib.sha256()
-    for number, part in enumerate(_parts(bag)):
+    for number, part in enumerate(bag_directories(bag)):
         for path in sorted(p for p in part.iterdir() if p.is_file()):
             size = path.stat().st_size
             digest.update(f'{number}/{path.name}\0{size}\0'.encode())
