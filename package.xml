@@ -12,15 +12,30 @@
   <license>Apache-2.0</license>
 
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>std_srvs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
+  <exec_depend>ament_index_python</exec_depend>
+  <exec_depend>launch</exec_depend>
+  <exec_depend>launch_ros</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-numba</exec_depend>
+  <!-- Bags: rosbags has a pip key; mcap-ros2-support's pip key brings mcap with it. -->
+  <exec_depend>python3-rosbags-pip</exec_depend>
+  <exec_depend>mcap-ros2-support</exec_depend>
+  <!-- Real sources: MAT v7.3 files, the serial encoder, sound cards. -->
+  <exec_depend>python3-h5py</exec_depend>
+  <exec_depend>python3-serial</exec_depend>
+  <exec_depend>python3-sounddevice-pip</exec_depend>
+  <!-- No rosdep key (rosdistro python.yaml, checked 2026-12): soundfile (WAV/FLAC), npTDMS
+       (TDMS), nidaqmx (NI-DAQmx back end). Left to pip as well: dask, distributed, pyarrow
+       (gerotor fleet only). Install what you use with pip: README, "Platform". -->
 
   <test_depend>python3-pytest</test_depend>
 
