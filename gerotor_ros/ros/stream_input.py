@@ -74,11 +74,6 @@ class StreamInput:
         )  # fmt: skip
         self._qos_timer = node.create_timer(qos.ADAPT_PERIOD_S, self._match_publishers)
 
-    @property
-    def reliability(self) -> str:
-        """Return the frames subscription's reliability (``reliable`` or ``best_effort``)."""
-        return str(self._frames_sub.qos_profile.reliability.name).lower()
-
     def _match_publishers(self) -> None:
         """Subscribe best effort once a best-effort publisher appears (as rosbag2 does).
 
