@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
+from typing import Any
 
 
 def domain_processes(domain: str) -> list[tuple[int, list[bytes]]]:
@@ -51,3 +52,27 @@ def tree_rss_mib(root: int) -> dict[int, float]:
                 grew = True
     page = os.sysconf('SC_PAGE_SIZE') / 2**20
     return {pid: rss[pid] * page for pid in tree if pid in rss}
+
+
+def start_up(
+    args: list[str], env: dict[str, str], until: str, timeout: float
+) -> tuple[Any, list[str]]:
+    """Start ``gerotor up ARGS`` and read its status lines until one holds ``until``.
+
+    Returns the process (its stdout still open) and the lines read; the caller stops it.
+    """
+    import subprocess
+    import sys
+    import time
+
+    gerotor = Path(sys.executable).parent / 'gerotor'
+    proc = subprocess.Popen([str(gerotor), 'up', *args], stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True, env=env)  # fmt: skip
+    lines = []
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        line = proc.stdout.readline() if proc.stdout else ''
+        lines.append(line)
+        if all(text in line for text in until) or not line:
+            break
+    return proc, lines

@@ -8,7 +8,7 @@ import time
 
 import pytest
 from conftest import BIN
-from proctools import domain_processes
+from proctools import domain_processes, start_up
 
 
 @pytest.mark.parametrize('composed', [False, True], ids=['processes', 'composed'])
@@ -38,17 +38,10 @@ def test_up_runs_a_scenario_records_it_and_reports_the_alerts(ros_env, tmp_path,
 
 
 def test_ctrl_c_stops_every_node_cleanly(ros_env, tmp_path):
-    proc = subprocess.Popen(
-        [str(BIN / 'gerotor'), 'up', 'healthy_700', '--out', str(tmp_path / 'up')],
-        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=ros_env,
+    proc, lines = start_up(
+        ['healthy_700', '--out', str(tmp_path / 'up')], ros_env, until=('700 rpm', 'OK'),
+        timeout=60,
     )  # fmt: skip
-    lines = []
-    deadline = time.monotonic() + 60
-    while time.monotonic() < deadline:
-        line = proc.stdout.readline()
-        lines.append(line)
-        if '700 rpm' in line and 'OK' in line:
-            break
     proc.send_signal(signal.SIGINT)
     out = _finish(proc, lines)
     text = ''.join(lines) + out

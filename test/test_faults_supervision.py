@@ -11,8 +11,7 @@ import signal
 import subprocess
 import time
 
-from conftest import BIN
-from proctools import node_pid
+from proctools import node_pid, start_up
 
 from gerotor_ros.bag.info import bag_info
 from gerotor_ros.bag.store import bag_parts
@@ -20,18 +19,11 @@ from gerotor_ros.bag.store import bag_parts
 
 def _up_and_kill(ros_env, tmp_path, node: str, *extra: str) -> tuple[int, str]:
     """Run healthy_700 for 8 simulated s, SIGKILL ``node`` once the rig runs; return (rc, out)."""
-    proc = subprocess.Popen(
-        [str(BIN / 'gerotor'), 'up', 'healthy_700', '--duration', '8', '--out', str(tmp_path / 'up'),
+    proc, lines = start_up(
+        ['healthy_700', '--duration', '8', '--out', str(tmp_path / 'up'),
          '--record', str(tmp_path / 'bag'), *extra],
-        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=ros_env,
+        ros_env, until=('700 rpm',), timeout=90,
     )  # fmt: skip
-    lines = []
-    deadline = time.monotonic() + 90
-    while time.monotonic() < deadline:
-        line = proc.stdout.readline()
-        lines.append(line)
-        if '700 rpm' in line:
-            break
     time.sleep(1.0)
     pid = node_pid(node, ros_env['ROS_DOMAIN_ID'])
     assert pid is not None, ''.join(lines)
