@@ -323,7 +323,7 @@ def run_fleet(
                 state = outcome['status']
                 detail = f': {outcome["error"]}' if state == 'failed' else ''
                 say(
-                    f'fleet: {done}/{total} bags, {Path(outcome["bag"]).name} {state}'
+                    f'fleet: {done}/{total} bags, {outcome["bag"]} {state}'
                     f'{detail} ({outcome.get("seconds", 0.0):.1f} s), ETA {_eta_text(eta)}'
                 )
         finally:
