@@ -11,6 +11,7 @@ NODES = [
     'daq',
     'detector',
     'encoder',
+    'foxglove',
     'monitors',
     'player',
     'recorder',
@@ -29,6 +30,9 @@ setup(
         (f'share/{PACKAGE}/config', sorted(glob('config/*.yaml'))),
         (f'share/{PACKAGE}/config/scenarios', sorted(glob('config/scenarios/*.yaml'))),
         (f'share/{PACKAGE}/config/examples', sorted(glob('config/examples/*.yaml'))),
+        (f'share/{PACKAGE}/config/foxglove', sorted(glob('config/foxglove/*.json'))),
+        (f'share/{PACKAGE}/config/plotjuggler', sorted(glob('config/plotjuggler/*.xml'))),
+        (f'share/{PACKAGE}/config/diagnostics', sorted(glob('config/diagnostics/*.yaml'))),
         (f'share/{PACKAGE}/launch', sorted(glob('launch/*.launch.py'))),
     ],
     # Dependencies are installed from requirements.txt (pins) or by rosdep (package.xml);

@@ -87,9 +87,9 @@ def _node_command(node: str, scenario: Path | None, extra: list[str]) -> list[st
     return argv + extra
 
 
-def graph_nodes(record: bool) -> list[str]:
-    """Return the ROS node names the monitors (and the recorder) bring up."""
-    return [*MONITORS, *(['recorder'] if record else [])]
+def graph_nodes(record: bool, foxglove: bool = False) -> list[str]:
+    """Return the ROS node names the monitors (recorder, live view) bring up."""
+    return [*MONITORS, *(['recorder'] if record else []), *(['foxglove'] if foxglove else [])]
 
 
 def start_graph(
@@ -98,6 +98,7 @@ def start_graph(
     sim_args: list[str],
     record: Path | None = None,
     composed: bool = False,
+    foxglove: bool = False,
 ) -> dict[str, subprocess.Popen[bytes]]:
     """Start the monitors (and the recorder) with their log files in ``log_dir``.
 
@@ -108,7 +109,8 @@ def start_graph(
     log_dir.mkdir(parents=True, exist_ok=True)
     procs = {}
     monitors = ('monitors',) if composed else MONITORS
-    for node in monitors + (('recorder',) if record is not None else ()):
+    extra = (('recorder',) if record is not None else ()) + (('foxglove',) if foxglove else ())
+    for node in monitors + extra:
         procs[node] = spawn(node, scenario, log_dir, record)
     return procs
 
@@ -169,10 +171,12 @@ def run_up(
     record: Path | None = None,
     composed: bool = False,
     restart: bool = True,
+    foxglove: bool = False,
 ) -> RigStatus:
     """Run the graph until Ctrl-C or the end of ``duration_s`` simulated seconds.
 
-    ``composed`` runs the three monitors in one process (``monitors``). A monitor or the
+    ``composed`` runs the three monitors in one process (``monitors``); ``foxglove`` adds
+    the live view (its WebSocket server on ws://127.0.0.1:8765). A monitor or the
     recorder that exits unexpectedly is reported and, with ``restart``, started again after
     RESTART_DELAYS_S (the others keep running; a restarted recorder adds a part to the same
     bag); without ``restart`` the whole graph stops. ``status.exit_code`` says what happened.
@@ -198,7 +202,7 @@ def run_up(
         sim_args += ['-p', f'duration_s:={duration_s}']
     status = RigStatus()
     tty = stream.isatty()
-    procs = start_graph(scenario, out / 'logs', sim_args, record, composed)
+    procs = start_graph(scenario, out / 'logs', sim_args, record, composed, foxglove)
     context = None
     node = None
     executor = None
@@ -216,7 +220,7 @@ def run_up(
         executor.add_node(node)
         start = time.monotonic()
         # Wait until every monitor (and the recorder) is on the graph, then start the source.
-        subscribers = graph_nodes(record is not None)
+        subscribers = graph_nodes(record is not None, foxglove)
         wanted = {f'/gerotor/{n}' for n in subscribers}
         deadline = time.monotonic() + 30.0
         while time.monotonic() < deadline and context.ok():

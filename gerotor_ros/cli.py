@@ -21,6 +21,7 @@ NODE_MODULES = {
     'band_rms': 'gerotor_ros.nodes.band_rms',
     'daq': 'gerotor_ros.nodes.daq',
     'encoder': 'gerotor_ros.nodes.encoder',
+    'foxglove': 'gerotor_ros.nodes.foxglove',
     'detector': 'gerotor_ros.nodes.detector',
     'player': 'gerotor_ros.nodes.player',
     'recorder': 'gerotor_ros.nodes.recorder',
@@ -108,6 +109,7 @@ def _cmd_up(args: argparse.Namespace) -> int:
         record=record,
         composed=args.composed,
         restart=not args.no_restart,
+        foxglove=args.foxglove,
     )
     raised = [a for a in status.alerts if a.level in ('WARN', 'ERROR')]
     logs = Path(args.out) / 'logs'
@@ -359,6 +361,11 @@ def build_parser() -> argparse.ArgumentParser:
         '--composed',
         action='store_true',
         help='run band_rms, tsa and detector in one process (less CPU, less isolation)',
+    )
+    up.add_argument(
+        '--foxglove',
+        action='store_true',
+        help='also serve a live view for Foxglove on ws://127.0.0.1:8765 (foxglove node)',
     )
     up.add_argument(
         '--no-restart',

@@ -86,7 +86,8 @@ def test_config_yaml_lists_exactly_the_spec_parameters_with_valid_values(node):
 
 
 def test_every_yaml_in_config_names_known_nodes_and_validates():
-    for path in sorted(CONFIG.rglob('*.yaml')):
+    # config/diagnostics holds the diagnostic_aggregator's analyzers, not a gerotor node's.
+    for path in sorted(p for p in CONFIG.rglob('*.yaml') if p.parent.name != 'diagnostics'):
         document = yaml.safe_load(path.read_text())
         for section in document:
             assert str(section).startswith('/**/'), (
@@ -112,3 +113,23 @@ def test_the_readme_parameter_tables_are_the_specs(node):
         r for r in node_specs(node).markdown_table().splitlines() if not r.startswith('| `model.')
     ]
     assert _readme_table(node) == rows, f'README ### {node}: regenerate from the spec'
+
+
+def test_the_diagnostic_aggregator_analyzers_cover_every_status_the_nodes_publish():
+    document = yaml.safe_load((CONFIG / 'diagnostics' / 'aggregator.yaml').read_text())
+    analyzers = document['analyzers']['ros__parameters']
+    names = [f'gerotor/{n}' for n in NODE_MODULES if n != 'monitors'] + [
+        'gerotor/cavitation',
+        'gerotor/backlash_impact',
+        'gerotor/sensor/accel_x',
+    ]
+
+    def matches(analyzer: dict, name: str) -> bool:
+        return (name in analyzer.get('expected', [])
+                or any(name.startswith(s) for s in analyzer.get('startswith', []))
+                or any(c in name for c in analyzer.get('contains', [])))  # fmt: skip
+
+    groups = [a for a in analyzers.values() if isinstance(a, dict)]
+    assert all(a['type'] == 'diagnostic_aggregator/GenericAnalyzer' for a in groups)
+    for name in names:
+        assert sum(matches(a, name) for a in groups) == 1, name

@@ -15,7 +15,18 @@ from pathlib import Path
 from types import FrameType
 
 EXECUTABLES = frozenset(
-    {'band_rms', 'daq', 'detector', 'encoder', 'monitors', 'player', 'recorder', 'sim_rig', 'tsa'}
+    {
+        'band_rms',
+        'daq',
+        'detector',
+        'encoder',
+        'foxglove',
+        'monitors',
+        'player',
+        'recorder',
+        'sim_rig',
+        'tsa',
+    }
 )
 
 

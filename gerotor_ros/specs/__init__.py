@@ -15,6 +15,7 @@ from typing import Any
 from gerotor_ros.core.errors import ParameterError
 from gerotor_ros.core.params import ParamSet, load_params_file
 from gerotor_ros.specs.bags import PLAYER_SPECS, RECORDER_SPECS
+from gerotor_ros.specs.live import FOXGLOVE_SPECS
 from gerotor_ros.specs.monitoring import (
     BAND_RMS_SPECS,
     DETECTOR_SPECS,
@@ -31,6 +32,7 @@ NODE_SPECS: dict[str, ParamSet] = {
     'daq': DAQ_SPECS,
     'detector': DETECTOR_SPECS,
     'encoder': ENCODER_SPECS,
+    'foxglove': FOXGLOVE_SPECS,
     'player': PLAYER_SPECS,
     'recorder': RECORDER_SPECS,
     'sim_rig': SIM_RIG_SPECS,
@@ -122,6 +124,7 @@ __all__ = [
     'DAQ_SPECS',
     'DETECTOR_SPECS',
     'ENCODER_SPECS',
+    'FOXGLOVE_SPECS',
     'GEAR_TRAIN_SPECS',
     'MONITOR_NODES',
     'NODE_SPECS',
