@@ -8,6 +8,7 @@ file. Ctrl-C (or the end of a finite simulation) stops every process cleanly.
 from __future__ import annotations
 
 import math
+import shutil
 import signal
 import subprocess
 import sys
@@ -16,6 +17,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TextIO
 
+from gerotor_ros.core.errors import GerotorError
 from gerotor_ros.paths import config_dir, scenario_file
 
 LEVEL_NAMES = {0: 'OK', 1: 'WARN', 2: 'ERROR', 3: 'STALE'}
@@ -76,8 +78,31 @@ EXIT_RECOVERED = 3
 """Exit code of ``gerotor up`` when nodes crashed and were restarted."""
 
 
+def node_executable(node: str) -> Path:
+    """Return the console script of ``node``.
+
+    Beside the running ``gerotor`` (a venv's bin, a colcon install's ``lib/gerotor_ros``),
+    beside the interpreter, or on PATH.
+
+    Raises
+    ------
+    GerotorError
+        If none has it.
+    """
+    places = [Path(sys.argv[0]).resolve().parent, Path(sys.executable).parent]
+    for place in places:
+        if (place / node).is_file():
+            return place / node
+    found = shutil.which(node)
+    if found:
+        return Path(found)
+    raise GerotorError(
+        f'cannot find the {node} executable in {", ".join(map(str, places))} or on PATH'
+    )
+
+
 def _node_command(node: str, scenario: Path | None, extra: list[str]) -> list[str]:
-    exe = Path(sys.executable).parent / node
+    exe = node_executable(node)
     hosted = MONITORS if node == 'monitors' else (node,)
     argv = [str(exe), '--ros-args']
     for name in hosted:

@@ -77,3 +77,22 @@ def test_colcon_build_installs_a_runnable_node(tmp_path, ros_env, ros_client):
     finally:
         assert node.stop() == 0, node.stderr
     assert Path(get_package_share_directory('ament_index_python')).exists()
+    # The whole graph from the install space: gerotor up finds its node executables beside
+    # itself (lib/gerotor_ros; a ROS install's interpreter has none beside it), the
+    # scenario in the share directory.
+    lib = install / 'lib' / 'gerotor_ros'
+    beside = subprocess.run(
+        [sys.executable, '-c', f'import sys; sys.argv = [{str(lib / "gerotor")!r}]; '
+         'from gerotor_ros.bringup import node_executable; print(node_executable("tsa"))'],
+        capture_output=True, text=True, env=env, cwd=tmp_path,
+    )  # fmt: skip
+    assert beside.stdout.strip() == str(lib / 'tsa'), beside.stderr
+    up = subprocess.run(
+        [str(install / 'lib' / 'gerotor_ros' / 'gerotor'), 'up', 'healthy_700',
+         '--duration', '1', '--out', str(tmp_path / 'up')],
+        capture_output=True, text=True, env=env, cwd=tmp_path, timeout=180,
+    )  # fmt: skip
+    assert up.returncode == 0, up.stdout + up.stderr
+    assert "'sim_rig': 0" in up.stdout and 'nodes failed' not in up.stdout, up.stdout
+    started = (tmp_path / 'up' / 'logs' / 'band_rms.log').read_text()
+    assert 'analysing' in started, started
