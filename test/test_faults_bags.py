@@ -59,3 +59,32 @@ def test_a_replay_output_that_cannot_be_written_fails_before_the_replay(tmp_path
         assert done.returncode == 2, done.stderr
         assert 'Traceback' not in done.stderr and 'replay:' not in done.stderr, done.stderr
         assert f'--out {out}' in done.stderr
+
+
+def test_a_split_part_whose_close_was_cut_short_is_listed_when_the_bag_closes(
+    tmp_path, monkeypatch
+):
+    import yaml
+
+    from gerotor_ros.bag import store
+
+    writer = store.BagWriter(tmp_path / 'bag', split_duration_s=1.0)
+    writer.add_topic('/gerotor/daq/info', 'std_msgs/msg/String')
+    data = bytes.fromhex('00010000') + (4).to_bytes(4, 'little') + b'abc\x00'
+    for k in range(25):  # 3 parts: 0-0.9 s, 1.0-1.9 s, 2.0-2.4 s
+        writer.write('/gerotor/daq/info', 10**18 + k * 10**8, data)
+    real, calls = store._merge_metadata, []
+
+    def cut_short(base, part_metadata):  # the last part's first merge does not happen
+        calls.append(part_metadata)
+        if len(calls) == 2:
+            raise OSError(5, 'Input/output error')
+        real(base, part_metadata)
+
+    monkeypatch.setattr(store, '_merge_metadata', cut_short)
+    writer.close()
+    listed = yaml.safe_load((tmp_path / 'bag' / 'metadata.yaml').read_text())
+    files = listed['rosbag2_bagfile_information']['relative_file_paths']
+    assert files == ['bag.mcap', 'bag_1.mcap', 'bag_2.mcap']
+    assert not (tmp_path / 'bag' / '.writing').exists()
+    assert sum(1 for _ in store.read_messages(tmp_path / 'bag')) == 25

@@ -260,6 +260,7 @@ class BagWriter:
             except (OSError, sqlite3.Error) as exc:
                 self.failed = f'{_why(exc)} closing {self.parts[-1]}'
             self._writer = None
+        _adopt_finished_parts(self.base)
 
 
 SQLITE_COMMIT_BYTES = 2 * 2**20
@@ -329,6 +330,30 @@ def _listed_files(directory: Path) -> list[str] | None:
         return [Path(p).name for p in info['rosbag2_bagfile_information']['relative_file_paths']]
     except (OSError, yaml.YAMLError, KeyError, TypeError, UnicodeDecodeError):
         return None
+
+
+def _adopt_finished_parts(base: Path) -> None:
+    """List every finished part still in ``.writing/`` (a close cut short after the move).
+
+    A part whose writer finished (its own metadata.yaml exists) but that is not yet in the
+    bag's metadata.yaml is merged in, its storage file moved first if needed; what is left
+    of ``.writing/`` afterwards is only unfinished parts (read as after a kill).
+    """
+    writing = base / WRITING
+    if not writing.is_dir():
+        return
+    for part in sorted(writing.iterdir()):
+        meta = part / 'metadata.yaml'
+        if not meta.is_file():
+            continue
+        for f in [f for f in part.iterdir() if f.suffix in STORAGE_SUFFIXES]:
+            f.replace(base / f.name)
+        listed = _listed_files(base) or []
+        if not any(name.startswith(f'{part.name}.') for name in listed):
+            _merge_metadata(base, meta)
+        shutil.rmtree(part, ignore_errors=True)
+    if not any(writing.iterdir()):
+        writing.rmdir()
 
 
 def _merge_metadata(base: Path, part_metadata: Path) -> None:

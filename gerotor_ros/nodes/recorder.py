@@ -203,7 +203,8 @@ class RecorderNode(GerotorNode):
         unwritten = ', '.join(f'{t} {n}' for t, n in sorted(self.writer.unwritten.items()))
         print(
             f'bag {self.writer.base} closed: {counts}; missed blocks {self.missed_frames}'
-            + (f'; NOT WRITTEN (storage error): {unwritten}' if unwritten else ''),
+            + (f'; NOT WRITTEN (storage error): {unwritten}' if unwritten else '')
+            + (f'; storage error: {self.writer.failed}' if self.writer.failed else ''),
             file=sys.stderr,
         )
         super().destroy_node()
