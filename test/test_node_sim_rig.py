@@ -97,7 +97,9 @@ def test_a_scenario_params_file_sets_the_operating_point(launch, ros_client):
     node = launch(
         'sim_rig',
         '--params-file', str(CONFIG / 'scenarios' / 'cavitation_onset.yaml'),
-        '-p', 'duration_s:=0.1',
+        # A 0.1 s run can be over before a slow discovery (Jazzy's, once in CI) has matched
+        # this client: the source waits for it, as gerotor up's source does.
+        '-p', 'duration_s:=0.1', '-p', 'wait_for_subscribers:=1',
         params_file=CONFIG / 'sim_rig.yaml',
     )  # fmt: skip
     assert ros_client.spin_until(lambda: len(infos) >= 1, timeout=20.0), node.stderr
