@@ -131,6 +131,9 @@ class StreamInput:
         self._dispatch(self.sequencer.add_info_json(msg.data))
 
     def _frames_cb(self, msg: PointCloud2) -> None:
+        if not self._qos_timer.is_canceled():
+            # Data flows: the publishers match; no more graph queries every second.
+            self._qos_timer.cancel()
         stamp_ns = stamp_to_ns(msg.header.stamp)
         try:
             names, block = frames_array(msg)
