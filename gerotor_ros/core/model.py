@@ -47,7 +47,7 @@ OUTPUTS = (
     'theta1_rad', 'theta2_rad', 'theta3_rad', 'thetap_rad', 'omega1_rad_s', 'omega2_rad_s',
     'omega3_rad_s', 'omegap_rad_s', 'contact12', 'contact23', 'impact12_m_s', 'impact23_m_s',
     'omegam_rad_s', 'thetam_rad', 'input_torque_nm', 'drag_torque_nm', 'alpha1_rad_s2',
-    'alpha2_rad_s2', 'alpha3_rad_s2', 'alphap_rad_s2',
+    'alpha2_rad_s2', 'alpha3_rad_s2', 'alphap_rad_s2', 'a12_elastic_m_s2', 'a23_elastic_m_s2',
 )  # fmt: skip
 COL = {name: i for i, name in enumerate(OUTPUTS)}
 
@@ -56,7 +56,7 @@ _P = (
     'rb1', 'rb2', 'rb3', 'J1', 'J2', 'J3', 'Jp', 'Jm', 'ks1', 'cs1', 'ks3', 'cs3', 'c12', 'c23',
     'b12', 'b23', 'z1', 'z2', 'zp', 'gamma', 'r2', 'r3', 'Td0', 'lam_amp', 'cav_on', 'cav_scale',
     'motor', 'cm', 'Tin0', 'gated', 'ecc1', 'ecc2', 'ecc3', 'beta1', 'beta2', 'beta3',
-    'prof_w0', 'prof_w1', 'prof_ts', 'prof_dt', 'iJ1', 'iJ2', 'iJ3', 'iJp', 'iJm',
+    'prof_w0', 'prof_w1', 'prof_ts', 'prof_dt', 'iJ1', 'iJ2', 'iJ3', 'iJp', 'iJm', 'am',
 )  # fmt: skip
 # Indices into the packed vector, spelled out so numba freezes them as constants.
 _rb1 = 0
@@ -104,7 +104,21 @@ _iJ2 = 41
 _iJ3 = 42
 _iJp = 43
 _iJm = 44
+_am = 45
+# Rows of the table array (TABLE_ROWS).
+_T_K12 = 0
+_T_K23 = 1
+_T_E12 = 2
+_T_DE12 = 3
+_T_E23 = 4
+_T_DE23 = 5
+_T_DRAG = 6
+_T_DDE12 = 7
+_T_DDE23 = 8
+_T_AM = 9  # then dam, ddam of gear 1, the same of gear 2 and gear 3 (rows 9-17)
 _TWO_PI = 2.0 * math.pi
+RUNOUT_PHASES_RAD = (0.0, 1.1, 2.3)
+"""Angular position of each gear's runout (input, idle, output), rad."""
 _RPM = 60.0 / _TWO_PI
 
 
@@ -201,6 +215,30 @@ def _stiffness_table(curve: StiffnessCurve, params: ModelParams) -> FloatArray:
     return series.evaluate(tau, lanczos=params.lanczos_sigma)
 
 
+def _modulation_tables(
+    depth: float, width_teeth: float, teeth: int
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Return A(theta), dA/dtheta, d2A/dtheta2 of a gear's once-per-rev STE modulation.
+
+    A = 1 + depth * w(theta): w = cos(theta) for ``width_teeth`` = 0, else a periodic
+    Gaussian of that full width at half maximum (in teeth) centred at theta = 0, a local
+    error zone such as a damaged or badly cut group of teeth (model_spec 3.5). Derivatives
+    by FFT: exact for the sampled periodic table.
+    """
+    theta = _TWO_PI * np.arange(TABLE_POINTS) / TABLE_POINTS
+    if width_teeth > 0:
+        sigma = width_teeth * _TWO_PI / teeth / (2 * math.sqrt(2 * math.log(2)))
+        dist = np.mod(theta + math.pi, _TWO_PI) - math.pi
+        w = np.exp(-0.5 * (dist / sigma) ** 2)
+    else:
+        w = np.cos(theta)
+    order = np.fft.rfftfreq(TABLE_POINTS, 1.0 / TABLE_POINTS)  # cycles per revolution
+    spectrum = np.fft.rfft(w)
+    dw = np.fft.irfft(1j * order * spectrum, TABLE_POINTS)
+    ddw = np.fft.irfft(-(order**2) * spectrum, TABLE_POINTS)
+    return 1.0 + depth * w, depth * dw, depth * ddw
+
+
 def build_gear_train(params: ModelParams, stiffness_points: int = 1024) -> GearTrain:
     """Derive gears, inertias, stiffness, damping and STE tables from ``params``.
 
@@ -250,7 +288,7 @@ def build_gear_train(params: ModelParams, stiffness_points: int = 1024) -> GearT
     cs1 = (
         2
         * p.damping_ratio_input_shaft
-        * math.sqrt(p.input_shaft_stiffness_nm_rad * jm * j1 / (jm + j1))
+        * math.sqrt(p.input_drive_stiffness_nm_rad * jm * j1 / (jm + j1))
     )
     cs3 = (
         2
@@ -272,7 +310,10 @@ def build_gear_train(params: ModelParams, stiffness_points: int = 1024) -> GearT
     for a, b in ((0, 1), (1, 2)):
         e_pp = p.ste_scale * math.hypot(tol[a]['f_i_prime'], tol[b]['f_i_prime']) * 1e-6
         ste.append(weights / total * e_pp / 2)
-    ecc = tuple(p.eccentricity_scale * t['F_p'] / 2 * 1e-6 for t in tol)
+    ecc = tuple(
+        p.eccentricity_scale * t['F_p'] / 2 * 1e-6 + runout * 1e-6
+        for t, runout in zip(tol, p.runout_um)
+    )
 
     phi = _TWO_PI * np.arange(TABLE_POINTS) / TABLE_POINTS
     tables = {'k12': k_tables[0], 'k23': k_tables[1]}
@@ -280,6 +321,10 @@ def build_gear_train(params: ModelParams, stiffness_points: int = 1024) -> GearT
         n = np.arange(1, amps.size + 1)
         tables[f'e{name}'] = (amps * np.cos(np.outer(phi, n))).sum(axis=1)
         tables[f'de{name}'] = (-amps * n * np.sin(np.outer(phi, n))).sum(axis=1)
+        tables[f'dde{name}'] = (-amps * n**2 * np.cos(np.outer(phi, n))).sum(axis=1)
+    for i, (gear, depth) in enumerate(zip((g1, g2, g3), p.ste_modulation_depth), start=1):
+        am, dam, ddam = _modulation_tables(depth, p.ste_modulation_width_teeth, gear.teeth)
+        tables[f'am{i}'], tables[f'dam{i}'], tables[f'ddam{i}'] = am, dam, ddam
     if p.drag_waveform == 'sine':
         g = np.sin(phi)
     else:
@@ -312,7 +357,7 @@ def pack_parameters(train: GearTrain, profile: SpeedProfile) -> FloatArray:
         'rb1': rb1, 'rb2': rb2, 'rb3': rb3,
         'J1': train.inertias[0], 'J2': train.inertias[1], 'J3': train.inertias[2],
         'Jp': p.pump_inertia_kg_m2, 'Jm': p.motor_inertia_kg_m2,
-        'ks1': p.input_shaft_stiffness_nm_rad, 'cs1': train.shaft_damping[0],
+        'ks1': p.input_drive_stiffness_nm_rad, 'cs1': train.shaft_damping[0],
         'ks3': p.pump_shaft_stiffness_nm_rad, 'cs3': train.shaft_damping[1],
         'c12': train.mesh_damping[0], 'c23': train.mesh_damping[1],
         'b12': p.half_backlash_12_m, 'b23': p.half_backlash_23_m,
@@ -326,7 +371,9 @@ def pack_parameters(train: GearTrain, profile: SpeedProfile) -> FloatArray:
         'gated': 1.0 if p.gated_damping else 0.0,
         'ecc1': train.eccentricity_m[0], 'ecc2': train.eccentricity_m[1],
         'ecc3': train.eccentricity_m[2],
-        'beta1': 0.0, 'beta2': 1.1, 'beta3': 2.3,
+        'beta1': RUNOUT_PHASES_RAD[0], 'beta2': RUNOUT_PHASES_RAD[1],
+        'beta3': RUNOUT_PHASES_RAD[2],
+        'am': 1.0 if any(p.ste_modulation_depth) else 0.0,
     }  # fmt: skip
     w0, w1, ts, dt = profile.packed()
     values.update(prof_w0=w0, prof_w1=w1, prof_ts=ts, prof_dt=dt)
@@ -401,10 +448,25 @@ def _rhs(
     phi23 = P[_z2] * th2 + _TWO_PI * P[_gamma]
     i12, j12, f12 = _index(phi12)
     i23, j23, f23 = _index(phi23)
-    e12 = _interp(T, 2, i12, j12, f12)
-    de12 = _interp(T, 3, i12, j12, f12) * P[_z1] * w1
-    e23 = _interp(T, 4, i23, j23, f23)
-    de23 = _interp(T, 5, i23, j23, f23) * P[_z2] * w2
+    e12 = _interp(T, _T_E12, i12, j12, f12)
+    de12 = _interp(T, _T_DE12, i12, j12, f12) * P[_z1] * w1
+    e23 = _interp(T, _T_E23, i23, j23, f23)
+    de23 = _interp(T, _T_DE23, i23, j23, f23) * P[_z2] * w2
+    if P[_am] != 0.0:
+        # Once-per-rev modulation of the tooth-to-tooth error by each gear of the mesh.
+        ia, ja, fa = _index(th1)
+        ib, jb, fb = _index(th2)
+        ic, jc, fc = _index(th3)
+        a1 = _interp(T, _T_AM, ia, ja, fa)
+        da1 = _interp(T, _T_AM + 1, ia, ja, fa) * w1
+        a2 = _interp(T, _T_AM + 3, ib, jb, fb)
+        da2 = _interp(T, _T_AM + 4, ib, jb, fb) * w2
+        a3 = _interp(T, _T_AM + 6, ic, jc, fc)
+        da3 = _interp(T, _T_AM + 7, ic, jc, fc) * w3
+        de12 = a1 * a2 * de12 + (da1 * a2 + a1 * da2) * e12
+        e12 = a1 * a2 * e12
+        de23 = a2 * a3 * de23 + (da2 * a3 + a2 * da3) * e23
+        e23 = a2 * a3 * e23
     if P[_ecc1] != 0.0 or P[_ecc2] != 0.0 or P[_ecc3] != 0.0:
         s1 = math.sin(th1 + P[_beta1])
         s2 = math.sin(th2 + P[_beta2])
@@ -432,8 +494,8 @@ def _rhs(
     if P[_gated] != 0.0:
         g12 = 0.5 * (1.0 + math.tanh((abs(d12) - b12) / 1e-8))
         g23 = 0.5 * (1.0 + math.tanh((abs(d23) - b23) / 1e-8))
-    k12 = _interp(T, 0, i12, j12, f12)
-    k23 = _interp(T, 1, i23, j23, f23)
+    k12 = _interp(T, _T_K12, i12, j12, f12)
+    k23 = _interp(T, _T_K23, i23, j23, f23)
     w12f = k12 * x12 + P[_c12] * dd12 * g12
     w23f = k23 * x23 + P[_c23] * dd23 * g23
     # Drag torque with the chamber-locked fluctuation; lambda may grow above a cavitation onset.
@@ -443,7 +505,7 @@ def _rhs(
         if n_rpm > P[_cav_on]:
             lam = lam * math.exp((n_rpm - P[_cav_on]) / P[_cav_scale])
     ip, jp, fp = _index(P[_zp] * thp)
-    td = P[_Td0] * (1.0 + lam * _interp(T, 6, ip, jp, fp))
+    td = P[_Td0] * (1.0 + lam * _interp(T, _T_DRAG, ip, jp, fp))
     ts1 = P[_ks1] * (qm - q1) + P[_cs1] * (vm - v1)
     ts3 = P[_ks3] * (q3 - qp) + P[_cs3] * (v3 - vp)
     # Multiplying by stored inverse inertias: divisions sit on the critical path.
@@ -501,6 +563,59 @@ def _impact_velocity(
     return side * abs(v_old + frac * (v_new - v_old))
 
 
+@numba.njit(cache=True, error_model='numpy', inline='always')
+def _error_acceleration(
+    P: FloatArray, T: FloatArray, mesh: int, th: FloatArray, w: FloatArray, al: FloatArray
+) -> float:
+    """Return the second time derivative of the STE of mesh 0 (1-2) or 1 (2-3) (m/s^2).
+
+    ``th``, ``w``, ``al``: angle, speed and acceleration of the three gears. The tooth-to-tooth
+    part s(phi) times the modulation A = A_a(theta_a) A_b(theta_b), plus the runouts.
+    """
+    a = mesh
+    b = mesh + 1
+    if mesh == 0:
+        phi = P[_z1] * th[0]
+        dphi = P[_z1] * w[0]
+        ddphi = P[_z1] * al[0]
+    else:
+        phi = P[_z2] * th[1] + _TWO_PI * P[_gamma]
+        dphi = P[_z2] * w[1]
+        ddphi = P[_z2] * al[1]
+    i, j, f = _index(phi)
+    row = _T_E12 if mesh == 0 else _T_E23
+    drow = _T_DE12 if mesh == 0 else _T_DE23
+    ddrow = _T_DDE12 if mesh == 0 else _T_DDE23
+    s0 = _interp(T, row, i, j, f)
+    s1 = _interp(T, drow, i, j, f) * dphi
+    s2 = _interp(T, ddrow, i, j, f) * dphi * dphi + _interp(T, drow, i, j, f) * ddphi
+    if P[_am] != 0.0:
+        ia, ja, fa = _index(th[a])
+        ib, jb, fb = _index(th[b])
+        aa = _interp(T, _T_AM + 3 * a, ia, ja, fa)
+        daa = _interp(T, _T_AM + 3 * a + 1, ia, ja, fa)
+        ddaa = _interp(T, _T_AM + 3 * a + 2, ia, ja, fa)
+        ab = _interp(T, _T_AM + 3 * b, ib, jb, fb)
+        dab = _interp(T, _T_AM + 3 * b + 1, ib, jb, fb)
+        ddab = _interp(T, _T_AM + 3 * b + 2, ib, jb, fb)
+        amp = aa * ab
+        damp = daa * w[a] * ab + aa * dab * w[b]
+        ddamp = (
+            (ddaa * w[a] * w[a] + daa * al[a]) * ab
+            + 2.0 * daa * w[a] * dab * w[b]
+            + aa * (ddab * w[b] * w[b] + dab * al[b])
+        )
+        total = ddamp * s0 + 2.0 * damp * s1 + amp * s2
+    else:
+        total = s2
+    for g in (a, b):
+        ecc = P[_ecc1 + g]
+        if ecc != 0.0:
+            ang = th[g] + P[_beta1 + g]
+            total += ecc * (math.cos(ang) * al[g] - math.sin(ang) * w[g] * w[g])
+    return total
+
+
 @numba.njit(cache=True, error_model='numpy')
 def _run_kernel(
     y: FloatArray,
@@ -520,6 +635,9 @@ def _run_kernel(
     k4 = np.empty(10)
     yt = np.empty(10)
     aux = np.empty(12)
+    gear_th = np.empty(3)
+    gear_w = np.empty(3)
+    gear_al = np.empty(3)
     r2 = P[_r2]
     r3 = P[_r3]
     b12 = P[_b12]
@@ -600,9 +718,19 @@ def _run_kernel(
         row[25] = aux[9]
         row[26] = aux[10]
         row[27] = aux[11]
+        # Elastic part of the LOA accelerations: without the second derivative of the STE.
+        for g in range(3):
+            gear_th[g] = row[8 + g]
+            gear_w[g] = row[12 + g]
+            gear_al[g] = aux[8 + g]
+        row[28] = row[4] - _error_acceleration(P, T, 0, gear_th, gear_w, gear_al)
+        row[29] = row[5] - _error_acceleration(P, T, 1, gear_th, gear_w, gear_al)
 
 
-TABLE_ROWS = ('k12', 'k23', 'e12', 'de12', 'e23', 'de23', 'drag')
+TABLE_ROWS = (
+    'k12', 'k23', 'e12', 'de12', 'e23', 'de23', 'drag', 'dde12', 'dde23',
+    'am1', 'dam1', 'ddam1', 'am2', 'dam2', 'ddam2', 'am3', 'dam3', 'ddam3',
+)  # fmt: skip
 """Rows of the kernel's table array, in the order ``_rhs`` reads them."""
 
 
@@ -620,13 +748,16 @@ def static_equilibrium(train: GearTrain) -> FloatArray:
     rb1, rb2, rb3 = train.base_radii
     w = train.static_mesh_force_n
     t_in = w * rb1
-    e12 = float(train.tables['e12'][0])
-    e23 = float(train.tables['e23'][int(round(p.mesh_phase_offset * TABLE_POINTS)) % TABLE_POINTS])
+    tab = train.tables
+    i23 = int(round(p.mesh_phase_offset * TABLE_POINTS)) % TABLE_POINTS
+    ecc = [e * math.sin(b) for e, b in zip(train.eccentricity_m, RUNOUT_PHASES_RAD)]
+    e12 = float(tab['e12'][0] * tab['am1'][0] * tab['am2'][0]) + ecc[0] + ecc[1]
+    e23 = float(tab['e23'][i23] * tab['am2'][0] * tab['am3'][0]) + ecc[1] + ecc[2]
     d12 = p.half_backlash_12_m + w / train.mean_stiffness[0] + e12
     d23 = p.half_backlash_23_m + w / train.mean_stiffness[1] + e23
     y = np.zeros(10)
     qm = 0.0
-    y[0] = qm - t_in / p.input_shaft_stiffness_nm_rad
+    y[0] = qm - t_in / p.input_drive_stiffness_nm_rad
     y[1] = (rb1 * y[0] - d12) / rb2
     y[2] = (rb2 * y[1] - d23) / rb3
     y[3] = y[2] - p.drag_torque_nm / p.pump_shaft_stiffness_nm_rad

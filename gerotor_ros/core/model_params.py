@@ -28,6 +28,7 @@ MODEL_SPECS = ParamSet(
         ParamSpec('motor_inertia_kg_m2', 5.5e-3, 'kg m^2', 'Motor rotor + coupling + encoder hub', 1e-7, 10.0),
         ParamSpec('pump_inertia_kg_m2', 8.0e-5, 'kg m^2', 'Gerotor rotor set reflected to the pump shaft', 1e-8, 1.0),
         ParamSpec('input_shaft_stiffness_nm_rad', 1.04e4, 'N m/rad', 'Torsional stiffness motor - input gear', 1.0, 1e9),
+        ParamSpec('coupling_stiffness_nm_rad', 5.0e3, 'N m/rad', 'Flexible motor coupling, in series with the input shaft (1e12 = rigid)', 1.0, 1e12),
         ParamSpec('pump_shaft_stiffness_nm_rad', 5.97e3, 'N m/rad', 'Torsional stiffness output gear - rotor', 1.0, 1e9),
         ParamSpec('damping_ratio_mesh12', 0.07, '', 'Damping ratio of mesh 1-2', 0.0, 0.99),
         ParamSpec('damping_ratio_mesh23', 0.07, '', 'Damping ratio of mesh 2-3', 0.0, 0.99),
@@ -46,6 +47,9 @@ MODEL_SPECS = ParamSet(
         ParamSpec('ste_scale', 1.0, '', 'Actual tooth-to-tooth error / ISO tolerance (rho_a)', 0.0, 5.0),
         ParamSpec('ste_weights', [1.0, 0.4, 0.2], '', 'Relative amplitudes of STE mesh harmonics 1, 2, 3...', 0.0, 10.0),
         ParamSpec('eccentricity_scale', 0.0, '', 'Runout of each gear as a fraction of F_p/2 (0 = none)', 0.0, 5.0),
+        ParamSpec('runout_um', [0.0, 0.0, 0.0], 'um', 'Runout (eccentricity on the LOA) of input, idle and output gear, added to eccentricity_scale', 0.0, 500.0),
+        ParamSpec('ste_modulation_depth', [0.0, 0.0, 0.0], '', 'Once-per-rev amplitude modulation depth of the tooth-to-tooth STE by input, idle and output gear', 0.0, 1.0),
+        ParamSpec('ste_modulation_width_teeth', 0.0, 'teeth', 'Width (FWHM) of a local error zone of the modulation; 0 = sinusoidal over the revolution', 0.0, 12.0),
         ParamSpec('mesh_phase_offset', 0.39, 'cycles', 'Phase gamma of mesh 2-3 relative to mesh 1-2', 0.0, 1.0),
         ParamSpec('drag_torque_nm', 3.0, 'N m', 'Mean pump drag torque', 0.0, 1000.0),
         ParamSpec('fluctuation_factor', 0.0, '', 'Dynamic fluctuation factor lambda of the drag torque', 0.0, 20.0),
@@ -86,6 +90,7 @@ class ModelParams:
     motor_inertia_kg_m2: float
     pump_inertia_kg_m2: float
     input_shaft_stiffness_nm_rad: float
+    coupling_stiffness_nm_rad: float
     pump_shaft_stiffness_nm_rad: float
     damping_ratio_mesh12: float
     damping_ratio_mesh23: float
@@ -101,6 +106,9 @@ class ModelParams:
     ste_scale: float
     ste_weights: list[float]
     eccentricity_scale: float
+    runout_um: list[float]
+    ste_modulation_depth: list[float]
+    ste_modulation_width_teeth: float
     mesh_phase_offset: float
     drag_torque_nm: float
     fluctuation_factor: float
@@ -127,6 +135,12 @@ class ModelParams:
         checked = MODEL_SPECS.validate(merged)
         if not checked['ste_weights']:
             raise ParameterError("parameter 'ste_weights' needs at least one harmonic weight")
+        for name in ('runout_um', 'ste_modulation_depth'):
+            if len(checked[name]) != 3:
+                raise ParameterError(
+                    f'parameter {name!r} needs 3 values (input, idle, output gear), '
+                    f'got {len(checked[name])}'
+                )
         return cls(**checked)
 
     def replace(self, **changes: Any) -> ModelParams:
@@ -136,6 +150,12 @@ class ModelParams:
     def as_dict(self) -> dict[str, Any]:
         """Return the parameters as a plain dict (JSON-ready)."""
         return {f.name: getattr(self, f.name) for f in fields(self)}
+
+    @property
+    def input_drive_stiffness_nm_rad(self) -> float:
+        """Return the motor-to-input-gear stiffness: coupling and shaft in series (N m/rad)."""
+        k_s, k_c = self.input_shaft_stiffness_nm_rad, self.coupling_stiffness_nm_rad
+        return k_s * k_c / (k_s + k_c)
 
     @property
     def pressure_angle_rad(self) -> float:

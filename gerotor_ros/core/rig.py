@@ -9,6 +9,7 @@ from gerotor_ros.core.model import Simulator, SpeedProfile, build_gear_train
 from gerotor_ros.core.model_params import ModelParams
 from gerotor_ros.core.sensors import DaqBlock, SensorChain, SensorParams, channel_info
 from gerotor_ros.core.stream import StreamInfo
+from gerotor_ros.specs import SIM_RIG_SPECS
 
 
 class SimulatedRig:
@@ -92,3 +93,33 @@ class SimulatedRig:
         }
         document.update(extra or {})
         return StreamInfo(self.sensors.sample_rate_hz, self.block_size, channels, 'sim', document)
+
+
+def build_rig(values: dict[str, Any]) -> SimulatedRig:
+    """Return the :class:`SimulatedRig` described by validated ``sim_rig`` parameter values."""
+    model = ModelParams.from_mapping(SIM_RIG_SPECS.section(values, 'model'))
+    sensors = SensorParams(
+        sample_rate_hz=values['sample_rate_hz'],
+        accel_noise_m_s2=values['accel_noise_m_s2'],
+        quantise=values['quantise'],
+        mic_gain_pa_per_m_s2=values['mic_gain_pa_per_m_s2'],
+        housing_mass_kg=values['housing_mass_kg'],
+        tach_pulse_rev=values['tach_pulse_rev'],
+        encoder_lines=values['encoder_lines'],
+        cavitation_enabled=values['cavitation_enabled'],
+        cavitation_amplitude_m_s2=values['cavitation_amplitude_m_s2'],
+        cavitation_onset_rpm=values['cavitation_onset_rpm'],
+        cavitation_scale_rpm=values['cavitation_scale_rpm'],
+    )
+    if values['ramp_end_rpm'] > 0:
+        profile = SpeedProfile(
+            values['input_speed_rpm'],
+            values['ramp_end_rpm'],
+            values['ramp_start_s'],
+            values['ramp_duration_s'],
+        )
+    else:
+        profile = SpeedProfile(values['input_speed_rpm'])
+    return SimulatedRig(
+        model, sensors, profile, list(values['channels']), values['block_size'], values['seed']
+    )

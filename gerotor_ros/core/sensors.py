@@ -68,8 +68,13 @@ class SensorParams:
     iepe_highpass_hz, mounted_resonance_hz, mounted_q
         IEPE coupling high-pass and the mounted resonance of the accelerometer.
     mic_gain_pa_per_m_s2, mic_highpass_hz, mic_noise_pa
-        Microphone: radiation gain from housing acceleration (calibrated for about 73 dBA at
-        700 rpm), radiation high-pass and background noise RMS.
+        Microphone: radiation gain from the housing's acceleration (calibrated for about
+        73 dBA at 700 rpm), radiation high-pass and background noise RMS.
+    mic_mode_gain_ratio : float
+        Gains of the housing modes in the acoustic path relative to the accelerometer's: the
+        sound comes from the housing's body motion (the mass line); the local panel and
+        bracket modes the accelerometer sits on move little air (radiation efficiency far
+        below 1 at these sizes and frequencies).
     tach_high_v, tach_pulse_rev
         Once-per-revolution tach: pulse height and width (revolutions of the input shaft).
     encoder_lines : int
@@ -101,6 +106,7 @@ class SensorParams:
     mic_gain_pa_per_m_s2: float = 0.0067
     mic_highpass_hz: float = 200.0
     mic_noise_pa: float = 2e-3
+    mic_mode_gain_ratio: float = 0.03
     tach_high_v: float = 5.0
     tach_pulse_rev: float = 0.03
     encoder_lines: int = 1024
@@ -121,6 +127,10 @@ class SensorParams:
             raise ParameterError('one gain per housing mode and axis is needed')
         if max(self.mode_frequencies_hz) >= 0.45 * self.sample_rate_hz * self.oversample:
             raise ParameterError('housing modes must lie below 0.45 of the integration rate')
+        if not 0 <= self.mic_mode_gain_ratio <= 10:
+            raise ParameterError(
+                f'mic_mode_gain_ratio must be in [0, 10], got {self.mic_mode_gain_ratio}'
+            )
         if not 0 < self.tach_pulse_rev < 0.5:
             raise ParameterError(
                 f'tach pulse width must be in (0, 0.5) rev, got {self.tach_pulse_rev}'
@@ -276,9 +286,13 @@ class SensorChain:
             housing = np.vstack([_housing_sos(params, gains[axis], self.fs_int), lowpass])
             self._force_path[axis] = _Sos(np.vstack([housing, iepe, mount]))
             self._burst_path[axis] = _Sos(np.vstack([band, iepe, mount]))
-        housing_x = np.vstack([_housing_sos(params, gains['accel_x'], self.fs_int), lowpass])
+        radiating = tuple(params.mic_mode_gain_ratio * g for g in gains['accel_x'])
+        housing_x = np.vstack([_housing_sos(params, radiating, self.fs_int), lowpass])
         self._mic_force = _Sos(np.vstack([housing_x, mic_hp]))
-        self._mic_burst = _Sos(np.vstack([band, mic_hp]))
+        # The bursts ring the same local 3-8 kHz modes: they radiate as weakly.
+        mic_band = band.copy()
+        mic_band[0, :3] *= params.mic_mode_gain_ratio  # numerator of the first section
+        self._mic_burst = _Sos(np.vstack([mic_band, mic_hp]))
         self._analog = [c for c in self.channels if c != 'tach']
         self.decimator = FirDecimator(params.oversample, self.fs_int, max(len(self._analog), 1))
         self._delay = self.decimator.delay_out
@@ -359,7 +373,7 @@ class SensorChain:
                      + w23 * math.cos(math.radians(p.mesh_angles_deg[1] - axis))
                      + drag * math.cos(math.radians(axis - 30.0)))  # fmt: skip
             if name == 'mic':
-                # Sound radiated by the housing surface moving like the x accelerometer.
+                # Sound radiated by the housing surface (its own acoustic path).
                 radiated = self._mic_force(force) + (self._mic_burst(burst) if bursts else 0.0)
                 analog.append(p.mic_gain_pa_per_m_s2 * radiated)
             else:

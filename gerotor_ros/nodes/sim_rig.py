@@ -18,10 +18,7 @@ from sensor_msgs.msg import JointState, PointCloud2
 from std_msgs.msg import String
 
 from gerotor_ros.core.errors import GerotorError, ParameterError
-from gerotor_ros.core.model import SpeedProfile
-from gerotor_ros.core.model_params import ModelParams
-from gerotor_ros.core.rig import SimulatedRig
-from gerotor_ros.core.sensors import SensorParams
+from gerotor_ros.core.rig import build_rig
 from gerotor_ros.ros import qos
 from gerotor_ros.ros.frames import frames_message, info_message, ns_to_stamp
 from gerotor_ros.ros.node import GerotorNode, NodeFinishedError, run_node
@@ -30,36 +27,6 @@ from gerotor_ros.specs import SIM_RIG_SPECS
 TRUTH_CHANNELS = ['dte12_m', 'dte23_m', 'contact12', 'contact23', 'a12_m_s2', 'omega1_rad_s']
 
 SPECS = SIM_RIG_SPECS
-
-
-def build_rig(values: dict[str, Any]) -> SimulatedRig:
-    """Return the :class:`SimulatedRig` described by validated ``sim_rig`` parameter values."""
-    model = ModelParams.from_mapping(SPECS.section(values, 'model'))
-    sensors = SensorParams(
-        sample_rate_hz=values['sample_rate_hz'],
-        accel_noise_m_s2=values['accel_noise_m_s2'],
-        quantise=values['quantise'],
-        mic_gain_pa_per_m_s2=values['mic_gain_pa_per_m_s2'],
-        housing_mass_kg=values['housing_mass_kg'],
-        tach_pulse_rev=values['tach_pulse_rev'],
-        encoder_lines=values['encoder_lines'],
-        cavitation_enabled=values['cavitation_enabled'],
-        cavitation_amplitude_m_s2=values['cavitation_amplitude_m_s2'],
-        cavitation_onset_rpm=values['cavitation_onset_rpm'],
-        cavitation_scale_rpm=values['cavitation_scale_rpm'],
-    )
-    if values['ramp_end_rpm'] > 0:
-        profile = SpeedProfile(
-            values['input_speed_rpm'],
-            values['ramp_end_rpm'],
-            values['ramp_start_s'],
-            values['ramp_duration_s'],
-        )
-    else:
-        profile = SpeedProfile(values['input_speed_rpm'])
-    return SimulatedRig(
-        model, sensors, profile, list(values['channels']), values['block_size'], values['seed']
-    )
 
 
 SOURCE_PATIENCE_S = 30.0
