@@ -97,6 +97,23 @@ def _cmd_model_sweep(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_model_checklist(args: argparse.Namespace) -> int:
+    from gerotor_ros.checklist import plot_checklist, run_checklist
+
+    out = Path(args.out)
+    if not _writable_dir(out):
+        return 2
+    document = run_checklist(
+        out, jobs=args.jobs, progress=lambda text: print(text, file=sys.stderr)
+    )
+    for check in document['checks']:
+        print(check['line'])
+    print(f'score {document["score"]}/{document["items"]}')
+    plot_checklist(document, out)
+    print(f'wrote {out / "checklist.json"} (+ checklist.png)')
+    return 0
+
+
 def _cmd_up(args: argparse.Namespace) -> int:
     from gerotor_ros.bringup import run_up
 
@@ -339,11 +356,19 @@ def build_parser() -> argparse.ArgumentParser:
     _model_options(run)
     run.set_defaults(func=_cmd_model_run)
     sweep = model_sub.add_parser('sweep', help='speed, fluctuation or backlash sweep')
-    sweep.add_argument('--kind', required=True, choices=['speed', 'fluctuation', 'backlash'])
+    sweep.add_argument(
+        '--kind', required=True, choices=['speed', 'fluctuation', 'backlash', 'speed_fluctuation']
+    )
     sweep.add_argument('--jobs', type=int, default=2, help='worker processes (2)')
     sweep.add_argument('--quick', action='store_true', help='thinned grid for a smoke run')
     _model_options(sweep)
     sweep.set_defaults(func=_cmd_model_sweep)
+    checklist = model_sub.add_parser(
+        'checklist', help="the study's 21-item checklist on model and rig runs: PASS/FAIL per item"
+    )
+    checklist.add_argument('--out', required=True, help='directory for checklist.json/.png')
+    checklist.add_argument('--jobs', type=int, default=2, help='worker processes (2)')
+    checklist.set_defaults(func=_cmd_model_checklist)
 
     up = sub.add_parser('up', help='start the simulated rig and its monitors, with a live status')
     up.add_argument(

@@ -153,6 +153,24 @@ def _findings(kind: str, points: list[dict[str, Any]]) -> dict[str, Any]:
             'first_impact_speed_rpm': first_impact,
             'back_side_contact_anywhere': any(p['back_contact_ratio'] > 0 for p in points),
         }
+    if kind == 'speed_fluctuation':
+        curves: dict[float, list[dict[str, Any]]] = {}
+        for p in points:
+            curves.setdefault(p['fluctuation_factor'], []).append(p)
+        return {
+            'acc_rms_vs_speed_by_lambda': {
+                f'{lam:g}': linear_fit(
+                    [p['input_speed_rpm'] for p in group], [p['acc_rms_m_s2'] for p in group]
+                )
+                for lam, group in curves.items()
+            },
+            'first_impact_speed_rpm_by_lambda': {
+                f'{lam:g}': next(
+                    (p['input_speed_rpm'] for p in group if p['impact_regime'] != 'none'), None
+                )
+                for lam, group in curves.items()
+            },
+        }
     if kind == 'fluctuation':
         return {
             'first_contact_loss_lambda': next(
@@ -182,7 +200,21 @@ def _plot_sweep(kind: str, points: list[dict[str, Any]], out: Path) -> None:
     plt = _pyplot()
     colors = {'none': 'tab:green', 'single_sided': 'tab:orange', 'double_sided': 'tab:red'}
     fig, axes = plt.subplots(1, 2, figsize=(12, 4.5))
-    if kind == 'backlash':
+    if kind == 'speed_fluctuation':
+        by_lambda: dict[float, list[dict[str, Any]]] = {}
+        for p in points:
+            by_lambda.setdefault(p['fluctuation_factor'], []).append(p)
+        for lam, group in by_lambda.items():
+            n = [p['input_speed_rpm'] for p in group]
+            axes[0].plot(n, [p['acc_rms_m_s2'] for p in group], 'o-', label=f'lambda {lam:g}')
+            clr = [p['contact_loss_ratio'] for p in group]
+            axes[1].plot(n, clr, 'o-', label=f'lambda {lam:g}')
+        axes[0].set(xlabel='input speed (rpm)', ylabel='RMS a12 (m/s^2)',
+                    title='RMS against speed per fluctuation factor')  # fmt: skip
+        axes[1].set(xlabel='input speed (rpm)', ylabel='contact loss ratio 1-2')
+        axes[0].legend()
+        axes[1].legend()
+    elif kind == 'backlash':
         groups: dict[float, list[dict[str, Any]]] = {}
         for p in points:
             groups.setdefault(p['fluctuation_factor'], []).append(p)

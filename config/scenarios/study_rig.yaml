@@ -1,20 +1,22 @@
-# The study's test rig as the checklist (`gerotor model checklist`) emulates it: the pump
-# driven through a flexible coupling by an induction motor (speed dips with the load), the
-# chamber pressure ripple not a pure sine, a local error zone of about three teeth on the
-# input gear (the once-per-revolution burst of the study's input-shaft TSA), and
+# The study's test rig as the checklist (`gerotor model checklist`) emulates it: gears
+# better than their tolerance (typical grade-7 error, half the ISO value), the pump driven
+# through the flexible coupling by an induction motor (the speed dips with the load), a
+# chamber pressure ripple that is not a pure sine, an eccentric input gear (its tooth
+# errors grow and shrink once per revolution: the study's input-shaft TSA burst) and
 # cavitation above 2500 rpm: bubble-collapse bursts and a growing torque fluctuation.
 /**/sim_rig:
   ros__parameters:
     input_speed_rpm: 700.0
     channels: [accel_x, mic, tach]
     cavitation_enabled: true
+    mic_gain_pa_per_m_s2: 0.0168
     cavitation_onset_rpm: 2500.0
     cavitation_scale_rpm: 150.0
     model:
       drive_mode: motor
+      ste_scale: 0.5
       fluctuation_factor: 0.5
       drag_waveform: harmonic5
       cavitation_onset_rpm: 2500.0
       cavitation_scale_rpm: 300.0
       ste_modulation_depth: [0.5, 0.0, 0.0]
-      ste_modulation_width_teeth: 3.0

@@ -170,7 +170,9 @@ def analyse_operating_point(
     return RunAnalysis(analyse_record(record, train, speed_rpm, protocol), record, train)
 
 
-SWEEP_KINDS = ('speed', 'fluctuation', 'backlash')
+SWEEP_KINDS = ('speed', 'fluctuation', 'backlash', 'speed_fluctuation')
+SPEED_FLUCTUATION_LAMBDAS = (0.0, 1.0, 2.0, 3.0, 4.0)
+"""Fluctuation factors of the combined sweep (one RMS-against-speed curve each)."""
 
 
 def sweep_points(
@@ -179,12 +181,19 @@ def sweep_points(
     """Return the (params, speed) grid of a sweep (model_spec 3.6 grids).
 
     ``speed``: 700-3000 rpm in 100 rpm steps at the base lambda; ``fluctuation``: lambda 0-6 at
-    700 rpm; ``backlash``: half backlash 0.02-0.25 mm at 700 rpm for lambda 0, 2, 3, 4.
+    700 rpm; ``backlash``: half backlash 0.02-0.25 mm at 700 rpm for lambda 0, 2, 3, 4;
+    ``speed_fluctuation``: the speed grid for each lambda of
+    :data:`SPEED_FLUCTUATION_LAMBDAS` (the study's RMS-against-speed curve per lambda).
     ``quick`` thins every grid (for smoke runs and the tests).
     """
+    speeds = np.arange(700, 3001, 500 if quick else 100)
     if kind == 'speed':
-        speeds = np.arange(700, 3001, 500 if quick else 100)
         return [(base, float(n)) for n in speeds]
+    if kind == 'speed_fluctuation':
+        lambdas = (0.0, 3.0) if quick else SPEED_FLUCTUATION_LAMBDAS
+        return [
+            (base.replace(fluctuation_factor=lam), float(n)) for lam in lambdas for n in speeds
+        ]
     if kind == 'fluctuation':
         lambdas = (
             [0.0, 2.0, 4.0] if quick else [0.0, 0.5, 1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0, 5.0, 6.0]
