@@ -17,7 +17,7 @@
     wait_for_subscribers: 0
     accel_noise_m_s2: 0.005
     quantise: false
-    mic_gain_pa_per_m_s2: 0.0067
+    mic_gain_pa_per_m_s2: 0.0082
     housing_mass_kg: 4.0
     tach_pulse_rev: 0.03
     encoder_lines: 1024
@@ -42,6 +42,7 @@
       motor_inertia_kg_m2: 0.0055
       pump_inertia_kg_m2: 8.0e-05
       input_shaft_stiffness_nm_rad: 10400.0
+      coupling_stiffness_nm_rad: 5000.0
       pump_shaft_stiffness_nm_rad: 5970.0
       damping_ratio_mesh12: 0.07
       damping_ratio_mesh23: 0.07
@@ -57,6 +58,9 @@
       ste_scale: 1.0
       ste_weights: [1.0, 0.4, 0.2]
       eccentricity_scale: 0.0
+      runout_um: [0.0, 0.0, 0.0]
+      ste_modulation_depth: [0.0, 0.0, 0.0]
+      ste_modulation_width_teeth: 0.0
       mesh_phase_offset: 0.39
       drag_torque_nm: 3.0
       fluctuation_factor: 0.0

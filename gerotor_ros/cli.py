@@ -53,7 +53,13 @@ def _model_params(args: argparse.Namespace) -> Any:
         name, _, text = item.partition('=')
         if not _:
             raise GerotorError(f'--set expects NAME=VALUE, got {item!r}')
-        values[name] = yaml.safe_load(text)
+        value = yaml.safe_load(text)
+        if isinstance(value, str):  # YAML 1.1 reads 1e12 (no dot) as a string
+            try:
+                value = float(value)
+            except ValueError:
+                pass
+        values[name] = value
     if args.fluctuation_factor is not None:
         values['fluctuation_factor'] = args.fluctuation_factor
     if args.half_backlash_mm is not None:

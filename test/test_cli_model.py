@@ -16,7 +16,11 @@ def _gerotor(*args: str, cwd) -> subprocess.CompletedProcess:
 
 def test_model_run_writes_the_documented_json_csv_and_figure(tmp_path):
     out = tmp_path / 'run'
-    done = _gerotor('model', 'run', '--speed-rpm', '700', '--out', str(out), cwd=tmp_path)
+    # Rigid coupling: the spec's prototype chain (147 m/s^2 at 700 rpm).
+    done = _gerotor(
+        'model', 'run', '--speed-rpm', '700', '--out', str(out),
+        '--set', 'coupling_stiffness_nm_rad=1e12', cwd=tmp_path,
+    )  # fmt: skip
     assert done.returncode == 0, done.stderr
     run = json.loads((out / 'run.json').read_text())
     assert run['mesh_frequency_hz'] == 420.0

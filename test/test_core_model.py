@@ -29,7 +29,9 @@ def _mass_stiffness(train):
     j1, j2, j3 = train.inertias
     k12, k23 = train.mean_stiffness
     mass = np.diag([p.motor_inertia_kg_m2, j1, j2, j3, p.pump_inertia_kg_m2])
-    ks1, ks3 = p.input_shaft_stiffness_nm_rad, p.pump_shaft_stiffness_nm_rad
+    # Shaft and motor coupling in series: compliances add.
+    ks1 = 1 / (1 / p.input_shaft_stiffness_nm_rad + 1 / p.coupling_stiffness_nm_rad)
+    ks3 = p.pump_shaft_stiffness_nm_rad
     stiff = np.zeros((5, 5))
     for i, j, k in ((0, 1, ks1), (3, 4, ks3)):
         stiff[np.ix_([i, j], [i, j])] += k * np.array([[1, -1], [-1, 1]])
@@ -40,8 +42,10 @@ def _mass_stiffness(train):
     return mass, stiff
 
 
-def test_natural_frequencies_match_the_eigen_solution_and_the_reference_values():
+@pytest.mark.parametrize('coupling', [1e12, 5e3])
+def test_natural_frequencies_match_the_eigen_solution_and_the_reference_values(coupling):
     params = ModelParams.from_mapping(
+        coupling_stiffness_nm_rad=coupling,
         drive_mode='motor',
         motor_slope_nm_s_rad=1e-3,
         damping_ratio_mesh12=0.0,
@@ -53,7 +57,11 @@ def test_natural_frequencies_match_the_eigen_solution_and_the_reference_values()
     sim = Simulator(params, SpeedProfile(700.0))
     mass, stiff = _mass_stiffness(sim.train)
     eig = np.sort(np.sqrt(np.abs(scipy.linalg.eigh(stiff, mass, eigvals_only=True)))) / (2 * np.pi)
-    assert eig[1:] == pytest.approx([617, 1603, 6192, 10480], rel=0.01)
+    if coupling > 1e9:  # rigid coupling: the spec's 5-DOF chain
+        assert eig[1:] == pytest.approx([617, 1603, 6192, 10480], rel=0.01)
+    else:  # the flexible coupling puts the input-shaft mode below the lowest mesh frequency
+        assert 300 < eig[1] < 0.6 * 700
+        assert eig[2:] == pytest.approx([1603, 6192, 10480], rel=0.03)
     # Linearise the compiled right-hand side at static equilibrium (central differences).
     y0 = sim.state.copy()
     jac = np.zeros((10, 10))
@@ -166,7 +174,8 @@ def test_impacts_are_reported_at_entries_into_contact():
 
 
 def test_study_findings_at_the_speed_extremes():
-    params = ModelParams.from_mapping()
+    # The spec's prototype chain has no coupling compliance.
+    params = ModelParams.from_mapping(coupling_stiffness_nm_rad=1e12)
     train = build_gear_train(params)
     low = analyse_operating_point(params, 700.0, Protocol(), train).summary
     high = analyse_operating_point(params, 3000.0, Protocol(), train).summary
@@ -206,3 +215,53 @@ def test_bad_speed_and_solver_settings_are_rejected():
         SpeedProfile(700.0, 3000.0)
     with pytest.raises(ParameterError, match='substeps must be'):
         Simulator(params, SpeedProfile(700.0), substeps=0)
+
+
+@pytest.mark.parametrize(
+    'extra',
+    [
+        {},
+        {'ste_modulation_depth': [0.4, 0.2, 0.0], 'ste_modulation_width_teeth': 3.0},
+        {'ste_modulation_depth': [0.3, 0.0, 0.3], 'runout_um': [10.0, 5.0, 3.0]},
+    ],
+)
+def test_elastic_acceleration_is_total_minus_the_ste_second_derivative(extra):
+    """a_elastic = a - d2e/dt2 with e = KTE - DTE, differentiated numerically (independent)."""
+    params = ModelParams.from_mapping(fluctuation_factor=1.0, **extra)
+    fs = 8 * FS  # fine sampling: the central-difference error is below 0.3 % here
+    sim = Simulator(params, SpeedProfile(1500.0), fs, 2)
+    sim.run(20000)
+    rec = sim.run(40000)
+    for mesh in ('12', '23'):
+        ste = rec[f'kte{mesh}_m'] - rec[f'dte{mesh}_m']
+        second = np.gradient(np.gradient(ste, 1 / fs), 1 / fs)
+        expected = (rec[f'a{mesh}_m_s2'] - second)[10:-10]
+        got = rec[f'a{mesh}_elastic_m_s2'][10:-10]
+        assert np.max(np.abs(got - expected)) < 0.01 * np.std(second)
+        assert np.std(got) < np.std(rec[f'a{mesh}_m_s2'])  # the STE part is removed
+
+
+def test_ste_modulation_follows_the_gear_angle():
+    """A sinusoidal modulation by gear 1 makes the mesh 1-2 STE s(z1 theta1) (1 + mu cos theta1)."""
+    mu = 0.5
+    params = ModelParams.from_mapping(**LINEAR | {'ste_scale': 1.0})
+    params = params.replace(ste_modulation_depth=[mu, 0.0, 0.0])
+    sim = Simulator(params, SpeedProfile(700.0), FS, 4)
+    sim.run(2048)
+    rec = sim.run(20000)
+    amps12, amps23 = sim.train.ste_amplitudes_m
+    n = np.arange(1, amps12.size + 1)
+    theta1, theta2 = rec['theta1_rad'], rec['theta2_rad']
+    s12 = np.cos(np.outer(params.teeth_input * theta1, n)) @ amps12
+    expected12 = s12 * (1 + mu * np.cos(theta1))
+    scale = np.max(np.abs(expected12))
+    assert rec['kte12_m'] - rec['dte12_m'] == pytest.approx(expected12, abs=1e-4 * scale)
+    # Mesh 2-3 does not involve gear 1: unmodulated.
+    phase23 = params.teeth_idler * theta2 + 2 * np.pi * params.mesh_phase_offset
+    expected23 = np.cos(np.outer(phase23, n)) @ amps23
+    assert rec['kte23_m'] - rec['dte23_m'] == pytest.approx(expected23, abs=1e-4 * scale)
+
+
+def test_runout_lists_need_one_value_per_gear():
+    with pytest.raises(ParameterError, match='3 values'):
+        ModelParams.from_mapping(runout_um=[1.0, 2.0])

@@ -106,7 +106,7 @@ class SensorParams:
     iepe_highpass_hz: float = 0.5
     mounted_resonance_hz: float = 27000.0
     mounted_q: float = 30.0
-    mic_gain_pa_per_m_s2: float = 0.0067
+    mic_gain_pa_per_m_s2: float = 0.0082
     mic_highpass_hz: float = 200.0
     mic_noise_pa: float = 2e-3
     mic_mode_gain_ratio: float = 0.05

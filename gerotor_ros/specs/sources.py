@@ -55,7 +55,7 @@ SIM_RIG_SPECS = ParamSet(
         ParamSpec('wait_for_subscribers', 0, '', 'Start only when daq/frames has this many subscribers (at most 30 s)', 0, 1000),
         ParamSpec('accel_noise_m_s2', 5e-3, 'm/s^2', 'Accelerometer noise RMS', 0.0, 100.0),
         ParamSpec('quantise', False, '', 'Round accelerations to a 24-bit +-10 V converter'),
-        ParamSpec('mic_gain_pa_per_m_s2', 0.0067, 'Pa/(m/s^2)', 'Sound radiated per housing acceleration', 0.0, 10.0),
+        ParamSpec('mic_gain_pa_per_m_s2', 0.0082, 'Pa/(m/s^2)', 'Sound radiated per housing acceleration', 0.0, 10.0),
         ParamSpec('housing_mass_kg', 4.0, 'kg', 'Mass line of the housing transfer path', 0.01, 1000.0),
         ParamSpec('tach_pulse_rev', 0.03, 'rev', 'Width of the once-per-revolution tach pulse', 0.001, 0.49),
         ParamSpec('encoder_lines', 1024, '', 'Lines of the input-shaft encoder (x4 decoding)', 1, 1 << 20),
