@@ -417,12 +417,12 @@ def _e1(r: dict[str, Any]) -> Check:
     mic = np.asarray(long['raw']['mic'])
     f, p = power_spectrum(mic - mic.mean(), fs, 'hann')
     noise_total = band_rms_from_power(f, p, 10.0, 0.45 * fs) ** 2
-    mesh = mesh_harmonic_rms(f, p, 420.0, 35.0, 0.45 * fs) ** 2 / noise_total
+    mesh = float(mesh_harmonic_rms(f, p, 420.0, 35.0, 0.45 * fs) ** 2 / noise_total)
     acc = np.asarray(long['raw']['accel_x'])
     f, p = power_spectrum(acc - acc.mean(), fs, 'hann')
     total = band_rms_from_power(f, p, 10.0, 0.45 * fs) ** 2
-    mid = band_rms_from_power(f, p, 3000.0, 8000.0) ** 2 / total
-    above = band_rms_from_power(f, p, 8500.0, 0.45 * fs) ** 2 / total
+    mid = float(band_rms_from_power(f, p, 3000.0, 8000.0) ** 2 / total)
+    above = float(band_rms_from_power(f, p, 8500.0, 0.45 * fs) ** 2 / total)
     ok = mesh >= 0.5 and mid >= 0.2 and above <= 0.05
     return Check(
         'E1',

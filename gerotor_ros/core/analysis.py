@@ -190,9 +190,9 @@ def sweep_points(
     if kind == 'speed':
         return [(base, float(n)) for n in speeds]
     if kind == 'speed_fluctuation':
-        lambdas = (0.0, 3.0) if quick else SPEED_FLUCTUATION_LAMBDAS
+        curves = (0.0, 3.0) if quick else SPEED_FLUCTUATION_LAMBDAS
         return [
-            (base.replace(fluctuation_factor=lam), float(n)) for lam in lambdas for n in speeds
+            (base.replace(fluctuation_factor=lam), float(n)) for lam in curves for n in speeds
         ]
     if kind == 'fluctuation':
         lambdas = (

@@ -613,7 +613,7 @@ def _error_acceleration(
         if ecc != 0.0:
             ang = th[g] + P[_beta1 + g]
             total += ecc * (math.cos(ang) * al[g] - math.sin(ang) * w[g] * w[g])
-    return total
+    return float(total)
 
 
 @numba.njit(cache=True, error_model='numpy')
