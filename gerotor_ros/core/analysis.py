@@ -191,9 +191,7 @@ def sweep_points(
         return [(base, float(n)) for n in speeds]
     if kind == 'speed_fluctuation':
         curves = (0.0, 3.0) if quick else SPEED_FLUCTUATION_LAMBDAS
-        return [
-            (base.replace(fluctuation_factor=lam), float(n)) for lam in curves for n in speeds
-        ]
+        return [(base.replace(fluctuation_factor=lam), float(n)) for lam in curves for n in speeds]
     if kind == 'fluctuation':
         lambdas = (
             [0.0, 2.0, 4.0] if quick else [0.0, 0.5, 1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0, 5.0, 6.0]
