@@ -41,3 +41,36 @@ def test_a_node_interrupted_while_it_loads_exits_as_interrupted_without_a_traceb
     code = node.stop(signal.SIGINT)
     assert code in (0, 130), node.stderr
     assert 'Traceback' not in node.stderr and 'Error' not in node.stderr, node.stderr
+
+
+def test_a_task_half_built_at_ctrl_c_prints_no_traceback_and_other_errors_still_do():
+    """rclpy's Future.__del__ fails on a Task that a KeyboardInterrupt cut short in __init__
+    (seen once at SIGINT in CI); the nodes' unraisable hook drops exactly that one."""
+    import contextlib
+    import gc
+    import io
+    import sys
+
+    from rclpy.task import Task
+
+    from gerotor_ros.ros.node import _quiet_half_built_tasks
+
+    class Broken:
+        def __del__(self):
+            raise ValueError('a real error')
+
+    before = sys.unraisablehook
+    sys.unraisablehook = _quiet_half_built_tasks
+    stderr = io.StringIO()
+    try:
+        with contextlib.redirect_stderr(stderr):
+            half_built = Task.__new__(Task)  # no _exception: as after an interrupted __init__
+            del half_built
+            gc.collect()
+            assert stderr.getvalue() == ''
+            broken = Broken()
+            del broken
+            gc.collect()
+    finally:
+        sys.unraisablehook = before
+    assert 'ValueError: a real error' in stderr.getvalue()

@@ -177,6 +177,23 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
     return run_nodes([factory], args)
 
 
+def _quiet_half_built_tasks(unraisable: Any) -> None:
+    """Drop rclpy's error about a Task that Ctrl-C interrupted while it was being built.
+
+    A KeyboardInterrupt inside ``rclpy.task.Task.__init__`` leaves an object without
+    ``_exception``; its ``Future.__del__`` then raises AttributeError, which Python prints as
+    a traceback at exit although nothing was lost. Everything else goes to the default hook.
+    """
+    exc = unraisable.exc_value
+    if (
+        isinstance(exc, AttributeError)
+        and "'_exception'" in str(exc)
+        and getattr(unraisable.object, '__qualname__', '') == 'Future.__del__'
+    ):
+        return
+    sys.__unraisablehook__(unraisable)
+
+
 def run_nodes(factories: Sequence[Callable[[], Node]], args: Sequence[str] | None = None) -> int:
     """Run several nodes in one process and one executor (see :func:`run_node`).
 
@@ -186,6 +203,7 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: Sequence[str] | Non
     (``/**/<node>:`` keys of the params files).
     """
     argv = list(args) if args is not None else sys.argv
+    sys.unraisablehook = _quiet_half_built_tasks
     if signal.getsignal(signal.SIGINT) is interrupted_while_loading:
         # Ctrl-C is a KeyboardInterrupt again from here; rclpy.init installs its handler.
         signal.signal(signal.SIGINT, signal.default_int_handler)
