@@ -42,7 +42,7 @@
       motor_inertia_kg_m2: 0.0055
       pump_inertia_kg_m2: 8.0e-05
       input_shaft_stiffness_nm_rad: 10400.0
-      coupling_stiffness_nm_rad: 5000.0
+      coupling_stiffness_nm_rad: 3500.0
       pump_shaft_stiffness_nm_rad: 5970.0
       damping_ratio_mesh12: 0.07
       damping_ratio_mesh23: 0.07
@@ -61,7 +61,7 @@
       runout_um: [0.0, 0.0, 0.0]
       ste_modulation_depth: [0.0, 0.0, 0.0]
       ste_modulation_width_teeth: 0.0
-      mesh_phase_offset: 0.39
+      mesh_phase_offset: 0.37
       drag_torque_nm: 3.0
       fluctuation_factor: 0.0
       lambda_definition: pp_over_mean

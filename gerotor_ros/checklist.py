@@ -604,6 +604,7 @@ MODEL_ITEMS: tuple[Callable[[dict[str, Any]], Check], ...] = (
     _b1,
     _b2,
     _b3,
+    _t4,
 )
 RIG_ITEMS: tuple[Callable[[dict[str, Any]], Check], ...] = (_e1, _e2, _e3, _e4, _e5, _t1, _t2, _t3)
 ORDER = (
@@ -633,7 +634,7 @@ ORDER = (
 
 def evaluate(model: dict[str, Any], rig: dict[str, Any]) -> list[Check]:
     """Return the 21 checks, in the spec's order."""
-    checks = [f(model) for f in MODEL_ITEMS] + [f(rig) for f in RIG_ITEMS] + [_t4(model)]
+    checks = [f(model) for f in MODEL_ITEMS] + [f(rig) for f in RIG_ITEMS]
     return sorted(checks, key=lambda c: ORDER.index(c.id))
 
 

@@ -14,8 +14,7 @@ from conftest import BIN, CONFIG
 
 from gerotor_ros.checklist import ORDER, findings_table
 
-PASSING = ('K1', 'K2', 'D1', 'D3', 'D4', 'D5', 'F1', 'F2', 'B1', 'B3',
-           'E1', 'E2', 'E4', 'E5', 'T1', 'T2', 'T3')  # fmt: skip
+PASSING = tuple(i for i in ORDER if i not in ('B2', 'E3'))
 """Items that pass with the defaults; the others are explained in the README."""
 
 

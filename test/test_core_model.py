@@ -42,7 +42,7 @@ def _mass_stiffness(train):
     return mass, stiff
 
 
-@pytest.mark.parametrize('coupling', [1e12, 5e3])
+@pytest.mark.parametrize('coupling', [1e12, 3.5e3])
 def test_natural_frequencies_match_the_eigen_solution_and_the_reference_values(coupling):
     params = ModelParams.from_mapping(
         coupling_stiffness_nm_rad=coupling,

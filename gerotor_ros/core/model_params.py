@@ -28,7 +28,7 @@ MODEL_SPECS = ParamSet(
         ParamSpec('motor_inertia_kg_m2', 5.5e-3, 'kg m^2', 'Motor rotor + coupling + encoder hub', 1e-7, 10.0),
         ParamSpec('pump_inertia_kg_m2', 8.0e-5, 'kg m^2', 'Gerotor rotor set reflected to the pump shaft', 1e-8, 1.0),
         ParamSpec('input_shaft_stiffness_nm_rad', 1.04e4, 'N m/rad', 'Torsional stiffness motor - input gear', 1.0, 1e9),
-        ParamSpec('coupling_stiffness_nm_rad', 5.0e3, 'N m/rad', 'Flexible motor coupling, in series with the input shaft (1e12 = rigid)', 1.0, 1e12),
+        ParamSpec('coupling_stiffness_nm_rad', 3.5e3, 'N m/rad', 'Flexible motor coupling, in series with the input shaft (1e12 = rigid)', 1.0, 1e12),
         ParamSpec('pump_shaft_stiffness_nm_rad', 5.97e3, 'N m/rad', 'Torsional stiffness output gear - rotor', 1.0, 1e9),
         ParamSpec('damping_ratio_mesh12', 0.07, '', 'Damping ratio of mesh 1-2', 0.0, 0.99),
         ParamSpec('damping_ratio_mesh23', 0.07, '', 'Damping ratio of mesh 2-3', 0.0, 0.99),
@@ -50,7 +50,7 @@ MODEL_SPECS = ParamSet(
         ParamSpec('runout_um', [0.0, 0.0, 0.0], 'um', 'Runout (eccentricity on the LOA) of input, idle and output gear, added to eccentricity_scale', 0.0, 500.0),
         ParamSpec('ste_modulation_depth', [0.0, 0.0, 0.0], '', 'Once-per-rev amplitude modulation depth of the tooth-to-tooth STE by input, idle and output gear', 0.0, 1.0),
         ParamSpec('ste_modulation_width_teeth', 0.0, 'teeth', 'Width (FWHM) of a local error zone of the modulation; 0 = sinusoidal over the revolution', 0.0, 12.0),
-        ParamSpec('mesh_phase_offset', 0.39, 'cycles', 'Phase gamma of mesh 2-3 relative to mesh 1-2', 0.0, 1.0),
+        ParamSpec('mesh_phase_offset', 0.37, 'cycles', 'Phase gamma of mesh 2-3 relative to mesh 1-2', 0.0, 1.0),
         ParamSpec('drag_torque_nm', 3.0, 'N m', 'Mean pump drag torque', 0.0, 1000.0),
         ParamSpec('fluctuation_factor', 0.0, '', 'Dynamic fluctuation factor lambda of the drag torque', 0.0, 20.0),
         ParamSpec(
