@@ -142,3 +142,22 @@ def test_tracker_rejects_bad_configuration(kwargs, message):
     args = {'frame_length': 64, 'hop_length': 32, 'window': 'hann'} | kwargs
     with pytest.raises(SignalError, match=message):
         BandRmsTracker(FS, 1, args['frame_length'], args['hop_length'], [], window=args['window'])
+
+
+@pytest.mark.parametrize('n', [4096, 4095])
+def test_amplitude_from_power_reads_a_tone_like_the_amplitude_spectrum(n):
+    """The replay report's spectra (from averaged power) and the live view's (from samples)
+    give one amplitude: a tone of amplitude A on a bin reads A in both."""
+    from gerotor_ros.core.signal.bands import amplitude_from_power, power_spectrum
+    from gerotor_ros.core.signal.spectra import amplitude_spectrum
+
+    fs = 51200.0
+    t = np.arange(n) / fs
+    k = 300
+    x = 2.5 * np.cos(2 * np.pi * k * fs / n * t + 0.4) + 0.7 * np.sin(2 * np.pi * 37 * fs / n * t)
+    x -= x.mean()
+    freqs, power = power_spectrum(x, fs, 'hann')
+    amplitude = amplitude_from_power(power, n, 'hann')
+    assert amplitude[k] == pytest.approx(2.5, rel=1e-9)
+    assert amplitude[37] == pytest.approx(0.7, rel=1e-9)
+    assert amplitude == pytest.approx(amplitude_spectrum(x, fs)[1], rel=1e-9, abs=1e-12)

@@ -15,6 +15,7 @@ import numpy as np
 from gerotor_ros.bag.replay import ProgressCallback, replay_bag
 from gerotor_ros.bag.store import BagContents
 from gerotor_ros.core.monitoring.pipeline import PipelineResult
+from gerotor_ros.core.signal.bands import amplitude_from_power
 from gerotor_ros.specs import MonitoringParams
 
 SCHEMA_VERSION = 1
@@ -114,11 +115,15 @@ def _figures(measured: PipelineResult, model: PipelineResult | None, out: Path) 
     for ax, channel in zip(axes[:, 0], names):
         summary = measured.channels[channel]
         if summary.power is not None and summary.freqs is not None:
-            amplitude = np.sqrt(2 * summary.power / max(summary.spectra, 1))
+            amplitude = amplitude_from_power(
+                summary.power / max(summary.spectra, 1), 2 * (summary.freqs.size - 1)
+            )
             ax.semilogy(summary.freqs / 1e3, amplitude, label='measured (bag)')
         sim = model.channels.get(channel) if model else None
         if sim is not None and sim.power is not None and sim.freqs is not None:
-            amplitude = np.sqrt(2 * sim.power / max(sim.spectra, 1))
+            amplitude = amplitude_from_power(
+                sim.power / max(sim.spectra, 1), 2 * (sim.freqs.size - 1)
+            )
             ax.semilogy(sim.freqs / 1e3, amplitude, label='model', alpha=0.7)
         ax.set(ylabel=f'{channel} ({units.get(channel, "")})', xlim=(0, min(12.0, top)))
         ax.set_title(f'{channel}: amplitude spectrum, bag vs model', fontsize=10)

@@ -28,6 +28,7 @@ from sensor_msgs.msg import JointState
 
 from gerotor_ros.core.errors import ParameterError
 from gerotor_ros.core.monitoring.sequencer import Block, Gap
+from gerotor_ros.core.signal.spectra import amplitude_spectrum
 from gerotor_ros.core.stream import StreamInfo
 from gerotor_ros.ros import qos
 from gerotor_ros.ros.frames import stamp_to_ns
@@ -86,17 +87,6 @@ def decimate(samples: np.ndarray, points: int) -> tuple[np.ndarray, np.ndarray]:
         index[2 * k], index[2 * k + 1] = edges[k] + first, edges[k] + second
         value[2 * k], value[2 * k + 1] = part[first], part[second]
     return index, value
-
-
-def amplitude_spectrum(samples: np.ndarray, fs: float) -> tuple[np.ndarray, np.ndarray]:
-    """Return (frequency in Hz, peak amplitude) of a Hann-windowed spectrum.
-
-    Scaled by the window's coherent gain, so a tone of amplitude A on a bin reads A (what a
-    viewer of a vibration spectrum expects), not its power share of the bin.
-    """
-    window = np.hanning(samples.size)
-    spectrum = np.abs(np.fft.rfft((samples - samples.mean()) * window))
-    return np.fft.rfftfreq(samples.size, 1.0 / fs), 2.0 * spectrum / window.sum()
 
 
 class FoxgloveNode(GerotorNode):

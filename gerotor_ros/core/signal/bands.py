@@ -111,6 +111,25 @@ def power_spectrum(
     return np.asarray(np.fft.rfftfreq(n, 1.0 / fs), dtype=np.float64), power
 
 
+def amplitude_from_power(
+    power: NDArray[np.float64], n: int, window: str = 'hann'
+) -> NDArray[np.float64]:
+    """Return the peak amplitude per bin of a :func:`power_spectrum` of ``n`` samples.
+
+    The inverse of the Parseval scaling, then the window's coherent gain: a tone of amplitude
+    A on a bin reads A, as :func:`~gerotor_ros.core.signal.spectra.amplitude_spectrum` does
+    on the samples (an averaged power spectrum gives the RMS-averaged amplitude).
+    """
+    w = window_function(window, n)
+    gain = 2.0 / float(np.sum(w))  # one-sided peak amplitude from |rfft(w x)|
+    spectrum_abs = np.sqrt(np.asarray(power, dtype=np.float64) / _power_scale(window, n))
+    amplitude = gain * spectrum_abs
+    amplitude[0] /= 2.0  # DC is not folded
+    if n % 2 == 0:
+        amplitude[-1] /= 2.0
+    return np.asarray(amplitude)
+
+
 def hann_power_from_rfft(spectrum: NDArray[np.complex128], n: int) -> NDArray[np.float64]:
     """Return ``power_spectrum(x, fs, 'hann')[1]`` from ``rfft(x)`` of the unwindowed x.
 
