@@ -103,6 +103,28 @@ def _cmd_model_sweep(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_model_critical(args: argparse.Namespace) -> int:
+    from gerotor_ros.core.critical import critical_fluctuation_factors
+
+    params = _model_params(args)
+    rows = []
+    for speed in args.speed_rpm:
+        found = critical_fluctuation_factors(params, speed, _protocol(args))
+        rows.append(found.as_dict())
+        print(
+            f'{speed:7.0f} rpm: contact loss from lambda {found.contact_loss}, back-side '
+            f'contact from lambda {found.back_side} ({found.runs} runs)',
+            file=sys.stderr,
+        )
+    document = {'critical_fluctuation_factor': rows, 'parameters': params.as_dict()}
+    text = json.dumps(document, indent=2) + '\n'
+    if args.out:
+        Path(args.out).write_text(text)
+    else:
+        print(text, end='')
+    return 0
+
+
 def _cmd_model_checklist(args: argparse.Namespace) -> int:
     from gerotor_ros.checklist import plot_checklist, run_checklist
 
@@ -325,8 +347,11 @@ def _cmd_baseline(args: argparse.Namespace) -> int:
     return 0
 
 
-def _model_options(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument('--out', required=True, help='output directory')
+def _model_options(parser: argparse.ArgumentParser, out_required: bool = True) -> None:
+    if out_required:
+        parser.add_argument('--out', required=True, help='output directory')
+    else:
+        parser.add_argument('--out', help='write the JSON here instead of standard output')
     parser.add_argument('--params', metavar='YAML', help='model parameters (section "model")')
     parser.add_argument(
         '--set', action='append', metavar='NAME=VALUE', help='override one model parameter'
@@ -369,6 +394,15 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument('--quick', action='store_true', help='thinned grid for a smoke run')
     _model_options(sweep)
     sweep.set_defaults(func=_cmd_model_sweep)
+    critical = model_sub.add_parser(
+        'critical',
+        help='critical fluctuation factors: first contact loss and first back-side contact',
+    )
+    critical.add_argument(
+        '--speed-rpm', type=float, nargs='+', default=[700.0], help='input speed(s) (rpm)'
+    )
+    _model_options(critical, out_required=False)
+    critical.set_defaults(func=_cmd_model_critical)
     checklist = model_sub.add_parser(
         'checklist', help="the study's 21-item checklist on model and rig runs: PASS/FAIL per item"
     )
