@@ -19,6 +19,8 @@
     quantise: false
     mic_gain_pa_per_m_s2: 0.0082
     housing_mass_kg: 4.0
+    housing_modes_hz: [3200.0, 4800.0, 6500.0]
+    housing_mode_damping: 0.03
     tach_pulse_rev: 0.03
     encoder_lines: 1024
     cavitation_enabled: false

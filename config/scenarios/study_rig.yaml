@@ -10,6 +10,10 @@
     channels: [accel_x, mic, tach]
     cavitation_enabled: true
     mic_gain_pa_per_m_s2: 0.0168
+    # The study names 3-8 kHz housing resonances, not their values: the first one above the
+    # 3 kHz band split and damped by the oil-filled casting.
+    housing_modes_hz: [3600.0, 4800.0, 6500.0]
+    housing_mode_damping: 0.06
     cavitation_onset_rpm: 2500.0
     cavitation_scale_rpm: 150.0
     model:

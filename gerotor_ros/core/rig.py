@@ -104,6 +104,8 @@ def build_rig(values: dict[str, Any]) -> SimulatedRig:
         quantise=values['quantise'],
         mic_gain_pa_per_m_s2=values['mic_gain_pa_per_m_s2'],
         housing_mass_kg=values['housing_mass_kg'],
+        mode_frequencies_hz=tuple(values['housing_modes_hz']),
+        mode_damping=values['housing_mode_damping'],
         tach_pulse_rev=values['tach_pulse_rev'],
         encoder_lines=values['encoder_lines'],
         cavitation_enabled=values['cavitation_enabled'],

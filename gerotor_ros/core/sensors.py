@@ -74,10 +74,6 @@ class SensorParams:
         Gains of the local housing modes (``mode_frequencies_hz``) in the acoustic path,
         relative to the accelerometer's: the panel and bracket modes it sits on move
         little air.
-    breathing_hz, breathing_damping, breathing_gain
-        The housing's global mode that radiates (the body breathing as a whole): broad,
-        damped by the oil and the joints; force -> acceleration gain (1/kg), in the acoustic
-        path only (the accelerometer's local response dominates what it sees).
     tach_high_v, tach_pulse_rev
         Once-per-revolution tach: pulse height and width (revolutions of the input shaft).
     encoder_lines : int
@@ -94,8 +90,8 @@ class SensorParams:
     oversample: int = 4
     mesh_angles_deg: tuple[float, float] = (70.0, -40.0)
     housing_mass_kg: float = 4.0
-    mode_frequencies_hz: tuple[float, ...] = (3600.0, 4800.0, 6500.0)
-    mode_damping: float = 0.06
+    mode_frequencies_hz: tuple[float, ...] = (3200.0, 4800.0, 6500.0)
+    mode_damping: float = 0.03
     mode_gains_x: tuple[float, ...] = (0.25, 0.35, 0.3)
     mode_gains_y: tuple[float, ...] = (0.3, 0.2, 0.35)
     lowpass_hz: float = 8000.0
@@ -110,9 +106,6 @@ class SensorParams:
     mic_highpass_hz: float = 200.0
     mic_noise_pa: float = 2e-3
     mic_mode_gain_ratio: float = 0.05
-    breathing_hz: float = 2800.0
-    breathing_damping: float = 0.5
-    breathing_gain: float = 0.0
     tach_high_v: float = 5.0
     tach_pulse_rev: float = 0.03
     encoder_lines: int = 1024
@@ -130,7 +123,10 @@ class SensorParams:
         if self.oversample not in (2, 4, 8):
             raise ParameterError(f'oversample must be 2, 4 or 8, got {self.oversample}')
         if not len(self.mode_frequencies_hz) == len(self.mode_gains_x) == len(self.mode_gains_y):
-            raise ParameterError('one gain per housing mode and axis is needed')
+            raise ParameterError(
+                f'{len(self.mode_frequencies_hz)} housing modes but '
+                f'{len(self.mode_gains_x)} gains: one gain per housing mode and axis is needed'
+            )
         if max(self.mode_frequencies_hz) >= 0.45 * self.sample_rate_hz * self.oversample:
             raise ParameterError('housing modes must lie below 0.45 of the integration rate')
         if not 0 <= self.mic_mode_gain_ratio <= 10:
@@ -152,23 +148,12 @@ def _mode_sos(f_hz: float, zeta: float, fs: float) -> FloatArray:
     return np.asarray(sps.zpk2sos(zeros, poles, gain))
 
 
-def _housing_sos(
-    params: SensorParams,
-    gains: tuple[float, ...],
-    fs: float,
-    breathing_gain: float = 0.0,
-) -> FloatArray:
-    """Return 1/M + sum_r g_r H_r(z) as one sos cascade.
-
-    Mass line, local modes with ``gains`` and, with a ``breathing_gain``, the breathing mode.
-    """
+def _housing_sos(params: SensorParams, gains: tuple[float, ...], fs: float) -> FloatArray:
+    """Return 1/M + sum_r g_r H_r(z): mass line plus structural modes, as one sos cascade."""
     num = np.array([1.0 / params.housing_mass_kg])
     den = np.array([1.0])
-    modes = [(f, params.mode_damping, g) for f, g in zip(params.mode_frequencies_hz, gains)]
-    if breathing_gain:
-        modes.append((params.breathing_hz, params.breathing_damping, breathing_gain))
-    for f_hz, zeta, gain in modes:
-        b, a = sps.sos2tf(_mode_sos(f_hz, zeta, fs))
+    for f_hz, gain in zip(params.mode_frequencies_hz, gains):
+        b, a = sps.sos2tf(_mode_sos(f_hz, params.mode_damping, fs))
         num = np.polyadd(np.polymul(num, a), gain * np.polymul(b, den))
         den = np.polymul(den, a)
     return np.asarray(sps.tf2sos(num, den))
@@ -304,9 +289,7 @@ class SensorChain:
             self._force_path[axis] = _Sos(np.vstack([housing, iepe, mount]))
             self._burst_path[axis] = _Sos(np.vstack([band, iepe, mount]))
         radiating = tuple(params.mic_mode_gain_ratio * g for g in gains['accel_x'])
-        housing_x = np.vstack(
-            [_housing_sos(params, radiating, self.fs_int, params.breathing_gain), lowpass]
-        )
+        housing_x = np.vstack([_housing_sos(params, radiating, self.fs_int), lowpass])
         self._mic_force = _Sos(np.vstack([housing_x, mic_hp]))
         # The bursts ring the same local 3-8 kHz modes: they radiate as weakly.
         mic_band = band.copy()

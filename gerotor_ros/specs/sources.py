@@ -57,6 +57,8 @@ SIM_RIG_SPECS = ParamSet(
         ParamSpec('quantise', False, '', 'Round accelerations to a 24-bit +-10 V converter'),
         ParamSpec('mic_gain_pa_per_m_s2', 0.0082, 'Pa/(m/s^2)', 'Sound radiated per housing acceleration', 0.0, 10.0),
         ParamSpec('housing_mass_kg', 4.0, 'kg', 'Mass line of the housing transfer path', 0.01, 1000.0),
+        ParamSpec('housing_modes_hz', [3200.0, 4800.0, 6500.0], 'Hz', 'Local housing modes the accelerometers see (three)', 500.0, 20000.0),
+        ParamSpec('housing_mode_damping', 0.03, '', 'Damping ratio of the housing modes', 0.005, 0.5),
         ParamSpec('tach_pulse_rev', 0.03, 'rev', 'Width of the once-per-revolution tach pulse', 0.001, 0.49),
         ParamSpec('encoder_lines', 1024, '', 'Lines of the input-shaft encoder (x4 decoding)', 1, 1 << 20),
         ParamSpec('cavitation_enabled', False, '', 'Add bubble-collapse bursts locked to the chamber phase'),
