@@ -38,6 +38,7 @@ from gerotor_ros.core.signal.bands import band_rms_from_power, power_spectrum
 from gerotor_ros.core.signal.spectra import (
     amplitude_spectrum,
     band_envelope_spectrum,
+    envelope,
     harmonic_amplitudes,
     line_amplitude,
     mesh_harmonic_rms,
@@ -547,12 +548,8 @@ def _t1(r: dict[str, Any]) -> Check:
 
 
 def _tsa_envelope_orders(tsa: FloatArray) -> FloatArray:
-    x = tsa - tsa.mean()
-    spec = np.fft.fft(x)
-    spec[x.size // 2 :] = 0  # analytic signal: one-sided spectrum doubled
-    spec[1 : x.size // 2] *= 2
-    env = np.abs(np.fft.ifft(spec))
-    return order_spectrum(env)
+    """Return the order spectrum of the Hilbert envelope of a one-revolution TSA."""
+    return order_spectrum(envelope(tsa - tsa.mean(), fs=1.0))  # fs unused without a band
 
 
 def _t2(r: dict[str, Any]) -> Check:

@@ -13,6 +13,14 @@ FS = 51200.0
 BLOCK = 1024
 
 
+def info_json(names: list[str] | tuple[str, ...], fs: float = FS, block: int = BLOCK) -> str:
+    """Return the ``daq/info`` JSON of a file source with ``names`` (tach in V, others m/s^2)."""
+    channels = [{'name': n, 'unit': 'V' if n == 'tach' else 'm/s^2'} for n in names]
+    return json.dumps(
+        {'sample_rate_hz': fs, 'block_size': block, 'source': 'file', 'channels': channels}
+    )
+
+
 def synthetic_stream(seconds: float, rpm: float, amplitude: float = 2.0, seed: int = 0):
     """accel_x = amplitude cos(36 theta) + noise, a 1/rev tach; returns (names, samples)."""
     rng = np.random.default_rng(seed)
@@ -52,10 +60,7 @@ def write_bag(
         frames = writer.add_connection(
             '/gerotor/daq/frames', PointCloud2.__msgtype__, typestore=store
         )
-        channels = [{'name': n, 'unit': 'V' if n == 'tach' else 'm/s^2'} for n in names]
-        text = json.dumps(
-            {'sample_rate_hz': FS, 'block_size': BLOCK, 'source': 'file', 'channels': channels}
-        )
+        text = info_json(names)
         info_conn = (
             writer.add_connection('/gerotor/daq/info', String.__msgtype__, typestore=store)
             if info

@@ -9,14 +9,12 @@ import time
 
 import numpy as np
 import pytest
+from bagtools import info_json
 from conftest import RosClient
 
 FS = 51200.0
 BLOCK = 1024
-INFO = json.dumps({
-    'sample_rate_hz': FS, 'block_size': BLOCK, 'source': 'file',
-    'channels': [{'name': 'accel_x', 'unit': 'm/s^2'}],
-})  # fmt: skip
+INFO = info_json(['accel_x'], FS, BLOCK)
 
 
 def _free_port() -> int:

@@ -3,19 +3,15 @@ and the standard qos_overrides parameters set the frames subscription."""
 
 from __future__ import annotations
 
-import json
-
 import numpy as np
 import pytest
+from bagtools import info_json
 from conftest import RosClient
 
 FS = 51200.0
 BLOCK = 1024
 BLOCKS = 60
-INFO = json.dumps({
-    'sample_rate_hz': FS, 'block_size': BLOCK, 'source': 'file',
-    'channels': [{'name': 'accel_x', 'unit': 'm/s^2'}],
-})  # fmt: skip
+INFO = info_json(['accel_x'], FS, BLOCK)
 
 
 def _sensor_publishers(client: RosClient):
