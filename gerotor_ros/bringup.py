@@ -214,14 +214,20 @@ def run_up(
     import gerotor_ros.ros  # noqa: F401  (environment before rclpy)
     from gerotor_ros.ros import qos
 
-    # SIGTERM (a service manager, `timeout`) must stop the children too, as Ctrl-C does.
-    def on_term(signum: int, frame: Any) -> None:
+    # SIGTERM (a service manager, `timeout`) must stop the children too, as Ctrl-C does; a
+    # shell starts background jobs with SIGINT ignored, and Python keeps an inherited
+    # "ignore": Ctrl-C (or a supervisor's SIGINT) must stop the graph all the same. The flag
+    # tells the stop from a failure when the interrupt lands inside rclpy's C++ code, which
+    # turns it into pybind11's "Unable to convert call argument" RuntimeError.
+    stop_requested = False
+
+    def on_stop(signum: int, frame: Any) -> None:
+        nonlocal stop_requested
+        stop_requested = True
         raise KeyboardInterrupt
 
-    previous = signal.signal(signal.SIGTERM, on_term)
-    # A shell starts background jobs with SIGINT ignored, and Python keeps an inherited
-    # "ignore": Ctrl-C (or a supervisor's SIGINT) must stop the graph all the same.
-    previous_int = signal.signal(signal.SIGINT, signal.default_int_handler)
+    previous = signal.signal(signal.SIGTERM, on_stop)
+    previous_int = signal.signal(signal.SIGINT, on_stop)
     sim_args = ['-p', f'rate_factor:={rate_factor}']
     if duration_s:
         sim_args += ['-p', f'duration_s:={duration_s}']
@@ -352,6 +358,10 @@ def run_up(
             if supervise(procs, pending, given_up, now):
                 break
     except (KeyboardInterrupt, ExternalShutdownException):
+        print('\nstopping...', file=stream)
+    except RuntimeError:
+        if not stop_requested:
+            raise
         print('\nstopping...', file=stream)
     finally:
         signal.signal(signal.SIGTERM, previous)
