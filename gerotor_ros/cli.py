@@ -217,6 +217,15 @@ def _cmd_replay(args: argparse.Namespace) -> int:
     out = Path(args.out)
     if not _writable_dir(out):
         return 2
+    model_params = None
+    if args.model_params:
+        from gerotor_ros.core.model_params import ModelParams
+
+        values = load_params_file(args.model_params, 'model')
+        if not values:  # a sim_rig file: its model.* parameters
+            rig = load_params_file(args.model_params, 'sim_rig')
+            values = {k[6:]: v for k, v in rig.items() if k.startswith('model.')}
+        model_params = ModelParams.from_mapping(values)
     document, _, page = replay_and_report(
         Path(args.bag),
         out,
@@ -225,10 +234,21 @@ def _cmd_replay(args: argparse.Namespace) -> int:
         args.jobs,
         progress,
         note=lambda text: print(f'\n{text}', file=sys.stderr),
+        diagnose=args.diagnose,
+        model_params=model_params,
     )
     print(file=sys.stderr)
     for problem in document['problems']:
         print(f'warning: {problem}', file=sys.stderr)
+    diagnosis = document.get('diagnosis')
+    if diagnosis and 'error' not in diagnosis:
+        ff, margin = diagnosis['fluctuation_factor'], diagnosis['margin']
+        critical = diagnosis['critical_fluctuation_factor']['contact_loss']
+        print(
+            f'diagnosis at {diagnosis["speed_rpm"]:.0f} rpm: lambda {ff["estimate"]:.2f} '
+            f'[{ff["low"]:.2f}, {ff["high"]:.2f}], critical {critical}, margin '
+            f'{margin["estimate"]}, impacts predicted: {diagnosis["impact_regime_predicted"]}'
+        )
     print(f'report: {page} (+ report.json, spectra.png, tsa.png, timeline.png)')
     return 0
 
@@ -483,6 +503,19 @@ def build_parser() -> argparse.ArgumentParser:
     )
     replay.add_argument(
         '--model-seconds', type=float, default=4.0, help='simulated seconds (0 = no model)'
+    )
+    replay.add_argument(
+        '--diagnose',
+        action='store_true',
+        help='fit the drag-torque fluctuation factor to the model and give the margin to '
+        'rattle (report.json "diagnosis"); needs an encoder or a tach',
+    )
+    replay.add_argument(
+        '--model-params',
+        metavar='YAML',
+        help="the rig's model for --diagnose: a parameter file with a /**/model: section "
+        '(as gerotor model reads) or a sim_rig file with model.* parameters; default: the '
+        "model in the bag's daq/info, else the defaults",
     )
 
     fleet = sub.add_parser(

@@ -25,6 +25,7 @@ from gerotor_ros.bag.store import (
     topic_types,
     typestore,
 )
+from gerotor_ros.core.diagnosis import FeatureRecorder
 from gerotor_ros.core.errors import SignalError
 from gerotor_ros.core.monitoring.pipeline import (
     MonitoringPipeline,
@@ -47,10 +48,19 @@ def _stamp_ns(header: Any) -> int:
 
 
 class BagDispatcher:
-    """Decode the contract topics of a bag and feed them to a pipeline, in log order."""
+    """Decode the contract topics of a bag and feed them to a pipeline, in log order.
 
-    def __init__(self, pipe: MonitoringPipeline, contents: BagContents) -> None:
+    ``recorder`` (optional) gets the same stream: the diagnosis's feature recorder.
+    """
+
+    def __init__(
+        self,
+        pipe: MonitoringPipeline,
+        contents: BagContents,
+        recorder: FeatureRecorder | None = None,
+    ) -> None:
         self.pipe = pipe
+        self.recorder = recorder
         self.contents = contents
         self.store = typestore()
         self._unknown: set[str] = set()
@@ -76,6 +86,8 @@ class BagDispatcher:
             self.pipe.add_problem('bad daq/info', f'daq/info at {msg.timestamp_ns} ns: {exc}')
             return
         self.pipe.add_info(info)
+        if self.recorder is not None:
+            self.recorder.add_info(info)
 
     def _frames(self, msg: RawMessage) -> None:
         try:
@@ -84,6 +96,8 @@ class BagDispatcher:
             self.pipe.add_problem('malformed block', f'frame at {msg.timestamp_ns} ns: {exc}')
             return
         self.pipe.add_block(stamp, names, block)
+        if self.recorder is not None:
+            self.recorder.add_block(stamp, names, block)
 
     def _encoder(self, msg: RawMessage) -> None:
         try:
@@ -93,9 +107,10 @@ class BagDispatcher:
             return
         names = list(js.name)
         if 'input_shaft' in names and len(js.position) > names.index('input_shaft'):
-            self.pipe.add_encoder(
-                _stamp_ns(js.header), float(js.position[names.index('input_shaft')])
-            )
+            stamp, theta = _stamp_ns(js.header), float(js.position[names.index('input_shaft')])
+            self.pipe.add_encoder(stamp, theta)
+            if self.recorder is not None:
+                self.recorder.add_encoder(stamp, theta)
 
 
 def replay_bag(
@@ -105,6 +120,7 @@ def replay_bag(
     jobs: int = 1,
     params: MonitoringParams | None = None,
     window_s: float = 0.0,
+    recorder: FeatureRecorder | None = None,
 ) -> tuple[PipelineResult, BagContents]:
     """Run the monitors' pipeline on a bag; return its result and what the bag held.
 
@@ -124,6 +140,8 @@ def replay_bag(
         The monitors' parameters (default: the nodes' defaults).
     window_s : float
         Also summarise the frames per window of this length (s; ``result.windows``).
+    recorder : FeatureRecorder, optional
+        Also fed the whole stream (for :func:`~gerotor_ros.core.diagnosis.diagnose`).
 
     Raises
     ------
@@ -133,8 +151,8 @@ def replay_bag(
     params = params if params is not None else MonitoringParams()
     jobs = max(1, jobs)
     if jobs > 1:
-        return _replay_parallel(bag, progress, keep_frames, jobs, params, window_s)
-    return _replay_part(bag, progress, keep_frames, (0, 1), params, window_s)
+        return _replay_parallel(bag, progress, keep_frames, jobs, params, window_s, recorder)
+    return _replay_part(bag, progress, keep_frames, (0, 1), params, window_s, recorder)
 
 
 def _replay_part(
@@ -144,6 +162,7 @@ def _replay_part(
     part: tuple[int, int],
     params: MonitoringParams,
     window_s: float = 0.0,
+    recorder: FeatureRecorder | None = None,
 ) -> tuple[PipelineResult, BagContents]:
     """Replay the channels of ``part`` (see :func:`part_channels`)."""
     contents = BagContents()
@@ -151,7 +170,7 @@ def _replay_part(
     pipe = MonitoringPipeline(
         params, keep_frames, part, encoder_available=encoders, window_s=window_s
     )
-    dispatcher = BagDispatcher(pipe, contents)
+    dispatcher = BagDispatcher(pipe, contents, recorder)
     reported = 0
     for msg in read_messages(bag, contents=contents):
         dispatcher.dispatch(msg)
@@ -175,6 +194,7 @@ def _replay_parallel(
     jobs: int,
     params: MonitoringParams,
     window_s: float,
+    recorder: FeatureRecorder | None,
 ) -> tuple[PipelineResult, BagContents]:
     """Replay part 0 here (with the progress) and parts 1.. in worker processes; merge."""
     import multiprocessing
@@ -185,7 +205,7 @@ def _replay_parallel(
     if info is not None:
         jobs = min(jobs, max(1, len(analysed_channels(params, info))))
     if jobs == 1:
-        return _replay_part(bag, progress, keep_frames, (0, 1), params, window_s)
+        return _replay_part(bag, progress, keep_frames, (0, 1), params, window_s, recorder)
     # spawn: a clean interpreter per worker (no state forked from the caller).
     context = multiprocessing.get_context('spawn')
     with ProcessPoolExecutor(jobs - 1, mp_context=context) as pool:
@@ -193,7 +213,9 @@ def _replay_parallel(
             pool.submit(_replay_part, bag, None, keep_frames, (k, jobs), params, window_s)
             for k in range(1, jobs)
         ]
-        result, contents = _replay_part(bag, progress, keep_frames, (0, jobs), params, window_s)
+        result, contents = _replay_part(
+            bag, progress, keep_frames, (0, jobs), params, window_s, recorder
+        )
         parts = [f.result() for f in others]
     order = result.info.channel_names
     channels = dict(result.channels)

@@ -14,6 +14,10 @@ import numpy as np
 
 from gerotor_ros.bag.replay import ProgressCallback, replay_bag
 from gerotor_ros.bag.store import BagContents
+from gerotor_ros.core.diagnosis import DiagnosisError, FeatureRecorder
+from gerotor_ros.core.diagnosis import diagnose as diagnose_recording
+from gerotor_ros.core.errors import ParameterError
+from gerotor_ros.core.model_params import ModelParams
 from gerotor_ros.core.monitoring.pipeline import PipelineResult
 from gerotor_ros.core.signal.bands import amplitude_from_power
 from gerotor_ros.specs import MonitoringParams
@@ -98,6 +102,92 @@ def build_report(bag: Path, measured: PipelineResult, contents: BagContents, op:
         'problems': contents.problems + measured.problems,
     }
     return _clean(document)  # type: ignore[no-any-return]
+
+
+def _diagnosis_figure(diagnosis: dict[str, Any], out: Path) -> Path | None:
+    """Plot the fit of the worst speed bin: chi-square profile and the model's ripple curves."""
+    fit = diagnosis.get('fit')
+    if not fit:
+        return None
+    import matplotlib
+
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+
+    ff = diagnosis['fluctuation_factor']
+    critical = diagnosis['critical_fluctuation_factor']
+    fig, axes = plt.subplots(1, 2, figsize=(11, 3.8))
+    ax = axes[0]
+    ax.plot(fit['profile']['fluctuation_factor'], fit['profile']['chi2'], 'k-')
+    ax.axvspan(ff['low'], ff['high'], color='tab:blue', alpha=0.2, label='interval (90 %)')
+    ax.axvline(ff['estimate'], color='tab:blue', label=f'estimate {ff["estimate"]:.2f}')
+    for key, colour in (('contact_loss', 'tab:orange'), ('back_side', 'tab:red')):
+        if critical.get(key) is not None:
+            ax.axvline(critical[key], color=colour, ls='--',
+                       label=f'critical, {key.replace("_", " ")} {critical[key]:.2f}')  # fmt: skip
+    ax.set(xlabel='fluctuation factor lambda (pp / mean)', ylabel='chi-square (-)', yscale='log',
+           title=f'fit at {diagnosis["speed_rpm"]:.0f} rpm (profiled over ste_scale)')  # fmt: skip
+    ax.legend(fontsize=7)
+    ax = axes[1]
+    grid = fit['grid']
+    feature = next((f for f in ('encoder_chamber_1', 'vibration_chamber_over_mesh')
+                    if f in grid['curves']), None)  # fmt: skip
+    if feature is not None:
+        for ste, curve in grid['curves'][feature].items():
+            ax.plot(
+                grid['fluctuation_factor'], np.exp(curve), '.-', label=f'model, ste_scale {ste}'
+            )
+        ax.axhline(math.exp(fit['features'][feature]['measured']), color='k', label='bag')
+        unit = 'rad' if feature.startswith('encoder') else '-'
+        ax.set(xlabel='fluctuation factor lambda (pp / mean)', ylabel=f'{feature} ({unit})',
+               yscale='log', title='model sweep and the measured value')  # fmt: skip
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    path = out / 'diagnosis.png'
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return path
+
+
+def _fmt(value: float | None, digits: str = '.2f') -> str:
+    return '-' if value is None else format(value, digits)
+
+
+def _diagnosis_html(diagnosis: dict[str, Any] | None) -> str:
+    """Return the report's diagnosis section (empty when the diagnosis was not asked for)."""
+    if diagnosis is None:
+        return ''
+    if 'error' in diagnosis:
+        return f'<h2>Diagnosis</h2><p>Not possible: {html.escape(diagnosis["error"])}</p>'
+    rows = ''.join(
+        f'<tr><td>{b["speed_rpm"]:.0f}</td><td>{b["start_s"]:.1f}-{b["end_s"]:.1f}</td>'
+        f'<td>{b["fluctuation_factor"]["estimate"]:.2f} [{b["fluctuation_factor"]["low"]:.2f}, '
+        f'{b["fluctuation_factor"]["high"]:.2f}]</td><td>{b["ste_scale"]:.2f}</td>'
+        f'<td>{_fmt(b["critical_fluctuation_factor"]["contact_loss"])}</td>'
+        f'<td>{_fmt(b["critical_fluctuation_factor"]["back_side"])}</td>'
+        f'<td>{_fmt(b["margin"]["estimate"])} [{_fmt(b["margin"]["low"])}, '
+        f'{_fmt(b["margin"]["high"])}]</td><td>{b["impact_regime_predicted"]}</td></tr>'
+        for b in diagnosis['bins']
+    )
+    features = ''.join(
+        f'<tr><td>{name}</td><td>{v["measured"]:.3f}</td><td>{v["model"]:.3f}</td>'
+        f'<td>{v["error"]:.3f}</td><td>{v["allowance"]:.2f}</td><td>{v["residual"]:.2f}</td></tr>'
+        for name, v in diagnosis['fit']['features'].items()
+    )
+    return f"""<h2>Diagnosis: margin to rattle</h2>
+<p>Fluctuation factor lambda (drag torque peak-to-peak / mean) fitted to the model from
+features no housing gain changes (channel {html.escape(str(diagnosis['channel']))}, angle from
+the {diagnosis['angle_source']}); the critical factors are the model's at the fitted tooth-error
+scale. Margin = critical (contact loss) - lambda; intervals 90 %.</p>
+<table><tr><th>speed (rpm)</th><th>bag time (s)</th><th>lambda (-)</th><th>ste_scale (-)</th>
+<th>critical, contact loss (-)</th><th>critical, back side (-)</th><th>margin (-)</th>
+<th>impacts predicted</th></tr>{rows}</table>
+<p>Fit at {diagnosis['speed_rpm']:.0f} rpm (natural logs of rad or of ratios; residual in
+standard deviations; chi-square {diagnosis['fit']['residual']:.2f} on {diagnosis['fit']['dof']}
+degrees of freedom):</p>
+<table><tr><th>feature</th><th>bag</th><th>model</th><th>bag error</th><th>model allowance</th>
+<th>residual</th></tr>{features}</table>
+"""
 
 
 def _figures(measured: PipelineResult, model: PipelineResult | None, out: Path) -> list[Path]:
@@ -209,6 +299,10 @@ def write_report(
     out.mkdir(parents=True, exist_ok=True)
     (out / 'report.json').write_text(json.dumps(document, indent=2) + '\n')
     figures = _figures(measured, model, out)
+    diagnosis = document.get('diagnosis')
+    picture = _diagnosis_figure(diagnosis, out) if diagnosis else None
+    if picture is not None:
+        figures.append(picture)
     units = {c['name']: c['unit'] for c in document['stream']['channels']}
     rows = []
     for channel, values in document['comparison'].items():
@@ -250,6 +344,7 @@ td,th{{border:1px solid #ccc;padding:3px 8px}}img{{max-width:100%}}</style></hea
 <h2>Measured and simulated</h2><table><tr><th>channel</th><th>value</th><th>unit</th>
 <th>bag</th><th>model</th><th>bag / model (-)</th></tr>
 {''.join(rows)}</table>
+{_diagnosis_html(diagnosis)}
 <h2>Alerts</h2><p>{legend}; times from the first sample of the bag.</p>
 <table><tr><th>status</th><th>level</th><th>start (s)</th><th>end (s)</th></tr>{alerts}</table>
 <h2>Problems met</h2><ul>{problems}</ul>
@@ -270,6 +365,8 @@ def replay_and_report(
     progress: ProgressCallback | None = None,
     window_s: float = 0.0,
     note: Callable[[str], None] | None = None,
+    diagnose: bool = False,
+    model_params: ModelParams | None = None,
 ) -> tuple[dict[str, Any], PipelineResult, Path]:
     """Replay a bag, run the model at its operating point and write the report into ``out``.
 
@@ -291,6 +388,12 @@ def replay_and_report(
         Also summarise the frames per window of this length (s; ``result.windows``).
     note : callable, optional
         Called with a line of text before the model runs.
+    diagnose : bool
+        Also fit the fluctuation factor and the margin to rattle (report.json
+        ``diagnosis``; :func:`~gerotor_ros.core.diagnosis.diagnose`).
+    model_params : ModelParams, optional
+        The rig's model for the diagnosis (default: the bag's ``daq/info`` model, else the
+        defaults); its fluctuation factor and tooth-error scale are never used.
 
     Returns
     -------
@@ -303,7 +406,10 @@ def replay_and_report(
     """
     from gerotor_ros.bag.model_compare import operating_point, simulate
 
-    measured, contents = replay_bag(bag, progress, jobs=jobs, params=params, window_s=window_s)
+    recorder = FeatureRecorder() if diagnose else None
+    measured, contents = replay_bag(
+        bag, progress, jobs=jobs, params=params, window_s=window_s, recorder=recorder
+    )
     op = operating_point(measured)
     model = None
     if op['input_speed_rpm'] is None:
@@ -316,5 +422,30 @@ def replay_and_report(
             note(f'model at {op["input_speed_rpm"]:.0f} rpm for {model_seconds:g} s...')
         model = simulate(measured.info, op['input_speed_rpm'], model_seconds, params)
     document = build_report(bag, measured, contents, op, model, model_seconds)
+    if recorder is not None:
+        document['diagnosis'] = _clean(
+            _diagnosis(recorder, measured, model_params, jobs, note, document['problems'])
+        )
     page = write_report(document, measured, model, out)
     return document, measured, page
+
+
+def _diagnosis(
+    recorder: FeatureRecorder,
+    measured: PipelineResult,
+    model_params: ModelParams | None,
+    jobs: int,
+    note: Callable[[str], None] | None,
+    problems: list[str],
+) -> dict[str, Any]:
+    """Diagnose the replayed stream; a recording that cannot be is said, not raised."""
+    try:
+        if model_params is None:
+            from_bag = measured.info.extra.get('model')
+            model_params = ModelParams.from_mapping(
+                from_bag if isinstance(from_bag, dict) else None
+            )
+        return diagnose_recording(recorder, model_params, jobs, note)
+    except (DiagnosisError, ParameterError) as exc:
+        problems.append(f'diagnosis: {exc}')
+        return {'error': str(exc)}

@@ -17,6 +17,7 @@ integrates the same right-hand side with ``scipy.integrate.solve_ivp`` (DOP853).
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 
@@ -239,6 +240,16 @@ def _modulation_tables(
     return 1.0 + depth * w, depth * dw, depth * ddw
 
 
+@functools.lru_cache(maxsize=16)
+def _pe_stiffness(driver: Gear, driven: Gear, material: Material, points: int) -> StiffnessCurve:
+    """Return the PE mesh stiffness of a pair, computed once per geometry in a process.
+
+    It is most of the cost of :func:`build_gear_train` (~0.9 s), and sweeps, critical-factor
+    searches and the diagnosis grid rebuild the train many times with the same gears.
+    """
+    return pe_mesh_stiffness(driver, driven, material, points)
+
+
 def build_gear_train(params: ModelParams, stiffness_points: int = 1024) -> GearTrain:
     """Derive gears, inertias, stiffness, damping and STE tables from ``params``.
 
@@ -257,8 +268,8 @@ def build_gear_train(params: ModelParams, stiffness_points: int = 1024) -> GearT
     g3 = Gear(p.teeth_output, bore_m=p.bore_output_m, **common)
     inertias = (g1.inertia_kg_m2(material), g2.inertia_kg_m2(material), g3.inertia_kg_m2(material))
     pe = (
-        pe_mesh_stiffness(g1, g2, material, stiffness_points),
-        pe_mesh_stiffness(g2, g3, material, stiffness_points),
+        _pe_stiffness(g1, g2, material, stiffness_points),
+        _pe_stiffness(g2, g3, material, stiffness_points),
     )
     if p.stiffness_model == 'rectangular':
         # Same mean, single-pair and double-pair levels as the PE curve (model_spec 4.2).
