@@ -36,6 +36,8 @@ def sim_rig_cases(tmp: Path) -> list[tuple[str, Path, dict[str, float]]]:
     from gerotor_ros.specs import SIM_RIG_SPECS as SPECS
     from gerotor_ros.paths import config_dir, scenario_file
 
+    from bagtools import write_rig_bag
+
     out = []
     # Expected alerts with their onsets (s). The model loses tooth contact at 2000 rpm with
     # the cavitation scenario's torque fluctuation (lambda 0.5: contact-loss ratio 0.14,
@@ -55,20 +57,6 @@ def sim_rig_cases(tmp: Path) -> list[tuple[str, Path, dict[str, float]]]:
         write_rig_bag(rig, seconds, bag)
         out.append((name, bag, expected))
     return out
-
-
-def write_rig_bag(rig, seconds: float, path: Path) -> None:
-    from bagtools import write_stream_bag
-
-    info = rig.stream_info()
-    t0 = 1_760_000_000 * 10**9
-
-    def blocks():
-        for _ in range(int(seconds * info.sample_rate_hz / info.block_size)):
-            stamp = t0 + round(rig.next_index * 1e9 / info.sample_rate_hz)
-            yield stamp, rig.next_block().samples
-
-    write_stream_bag(path, info.to_json(), info.channel_names, blocks(), t0)
 
 
 def main() -> None:

@@ -105,11 +105,15 @@ def write_bag(
             writer.write(frames, stamp, store.serialize_cdr(msg, PointCloud2.__msgtype__))
 
 
-def write_stream_bag(path: Path, info_json: str, names, stamped_blocks, t0_ns: int) -> Path:
+def write_stream_bag(
+    path: Path, info_json: str, names, stamped_blocks, t0_ns: int, encoder_step: int = 0
+) -> Path:
     """Write ``daq/info`` and stamped ``daq/frames`` blocks (n, channels) with rosbags only.
 
-    ``stamped_blocks`` yields (stamp in ns, float32 block); ``daq/info`` is logged at
-    ``t0_ns - 1``.
+    ``stamped_blocks`` yields (stamp in ns, float32 block) or (stamp, block, encoder angles
+    at the block's samples); ``daq/info`` is logged at ``t0_ns - 1``. With ``encoder_step``
+    every that many samples an ``encoder/joint_states`` reading of ``input_shaft`` is
+    logged, stamped on the DAQ clock, as the sim_rig node publishes it.
     """
     store = get_typestore(Stores.ROS2_KILTED)
     pc2 = store.types['sensor_msgs/msg/PointCloud2']
@@ -127,10 +131,54 @@ def write_stream_bag(path: Path, info_json: str, names, stamped_blocks, t0_ns: i
         writer.write(
             info, t0_ns - 1, store.serialize_cdr(string(data=info_json), 'std_msgs/msg/String')
         )
-        for stamp, block in stamped_blocks:
+        fs = json.loads(info_json)['sample_rate_hz']
+        joint = store.types['sensor_msgs/msg/JointState']
+        encoder = None
+        if encoder_step:
+            encoder = writer.add_connection(
+                '/gerotor/encoder/joint_states', 'sensor_msgs/msg/JointState', typestore=store
+            )
+        index = 0
+        for stamp, block, *angles in stamped_blocks:
+            if encoder is not None and angles:
+                for k in range(-index % encoder_step, block.shape[0], encoder_step):
+                    t = stamp + round(k * 1e9 / fs)
+                    reading = joint(
+                        header=header(stamp=stamp_t(sec=t // 10**9, nanosec=t % 10**9), frame_id='lab'),
+                        name=['input_shaft'], position=np.array([angles[0][k]]),
+                        velocity=np.zeros(0), effort=np.zeros(0),
+                    )  # fmt: skip
+                    writer.write(
+                        encoder, t, store.serialize_cdr(reading, 'sensor_msgs/msg/JointState')
+                    )
+            index += block.shape[0]
             block = np.ascontiguousarray(block, dtype='<f4')
             msg = pc2(header=header(stamp=stamp_t(sec=stamp // 10**9, nanosec=stamp % 10**9), frame_id='lab'),
                       height=1, width=block.shape[0], fields=fields, is_bigendian=False, point_step=step,
                       row_step=step * block.shape[0], data=block.view(np.uint8).ravel(), is_dense=True)  # fmt: skip
             writer.write(frames, stamp, store.serialize_cdr(msg, 'sensor_msgs/msg/PointCloud2'))
     return path
+
+
+def write_rig_bag(
+    rig, seconds: float, path: Path, settle_s: float = 0.0, encoder_rate_hz: float = 0.0
+) -> Path:
+    """Record ``seconds`` of a :class:`~gerotor_ros.core.rig.SimulatedRig` into a contract bag.
+
+    The first ``settle_s`` are simulated and dropped; with ``encoder_rate_hz`` the encoder's
+    readings (the rig's quantised input-shaft angle) are logged too.
+    """
+    info = rig.stream_info()
+    fs = info.sample_rate_hz
+    t0 = 1_760_000_000 * 10**9
+    for _ in range(int(round(settle_s * fs / info.block_size))):
+        rig.next_block()
+    step = round(fs / encoder_rate_hz) if encoder_rate_hz else 0
+
+    def blocks():
+        for _ in range(int(seconds * fs / info.block_size)):
+            stamp = t0 + round(rig.next_index * 1e9 / fs)
+            block = rig.next_block()
+            yield stamp, block.samples, block.truth['encoder_rad']
+
+    return write_stream_bag(path, info.to_json(), info.channel_names, blocks(), t0, step)

@@ -33,9 +33,13 @@ set loses contact and impacts) becomes a number for one recording in three steps
 
 from __future__ import annotations
 
+import hashlib
 import math
+import os
+import pickle
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -524,6 +528,10 @@ def model_grid(
     key = _cache_key(setup)
     if key in _GRID_CACHE:
         return _GRID_CACHE[key]
+    stored = _stored_grid(key)
+    if stored is not None:
+        _GRID_CACHE[key] = stored
+        return stored
     tasks = [(setup, lam, s) for s in STE_GRID for lam in LAMBDA_GRID]
     points: list[dict[str, Any]] = []
     if jobs <= 1:
@@ -542,7 +550,54 @@ def model_grid(
                 if progress:
                     progress(len(points), len(tasks))
     _GRID_CACHE[key] = points
+    _store_grid(key, points)
     return points
+
+
+CACHE_ENV = 'GEROTOR_CACHE_DIR'
+"""Directory of the model-grid cache (default ``~/.cache/gerotor_ros``; empty = no cache)."""
+
+_CODE = ('model.py', 'model_params.py', 'gears.py', 'sensors.py', 'rig.py', 'diagnosis.py')
+"""Sources whose change invalidates stored grids."""
+
+
+def _grid_file(key: tuple[Any, ...]) -> Path | None:
+    root = os.environ.get(CACHE_ENV, str(Path.home() / '.cache' / 'gerotor_ros'))
+    if not root:
+        return None
+    digest = hashlib.sha1(repr(key).encode())
+    here = Path(__file__).parent
+    for name in _CODE:
+        digest.update((here / name).read_bytes())
+    return Path(root) / f'diagnosis_grid_{digest.hexdigest()[:20]}.pkl'
+
+
+def _stored_grid(key: tuple[Any, ...]) -> list[dict[str, Any]] | None:
+    """Return a grid stored by an earlier run with the same setup and code, if any."""
+    path = _grid_file(key)
+    if path is None or not path.is_file():
+        return None
+    try:
+        with path.open('rb') as f:
+            points = pickle.load(f)
+    except (OSError, pickle.UnpicklingError, EOFError, AttributeError, TypeError):
+        return None  # a damaged or foreign file: run the grid again
+    return points if isinstance(points, list) else None
+
+
+def _store_grid(key: tuple[Any, ...], points: list[dict[str, Any]]) -> None:
+    """Store a grid for later runs; a cache that cannot be written is only a slower rerun."""
+    path = _grid_file(key)
+    if path is None:
+        return
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        part = path.with_suffix(f'.{os.getpid()}.tmp')
+        with part.open('wb') as f:
+            pickle.dump(points, f)
+        part.replace(path)  # atomic: a reader never sees half a file
+    except OSError:
+        pass
 
 
 # ---------------------------------------------------------------------------------- fit
