@@ -28,10 +28,12 @@ from gerotor_ros.rig_runs import diagnosis_recording
 from gerotor_ros.specs import SIM_RIG_SPECS
 
 HIDDEN = (
-    # (ste_scale, housing_mass_kg, mic_gain_pa_per_m_s2): what the fit is not told.
-    (0.5, 4.0, 0.0082),
+    # (ste_scale, housing_mass_kg, mic_gain_pa_per_m_s2): what the fit is not told; the
+    # ste_scale values lie between the fit's grid points on purpose.
+    (0.7, 4.0, 0.0082),
     (1.5, 2.5, 0.02),
-    (2.0, 6.0, 0.004),
+    (2.4, 6.0, 0.004),
+    (0.4, 3.0, 0.012),
 )
 """Tooth-error scale, housing mass and microphone gain per case, cycled."""
 
@@ -70,6 +72,36 @@ def run_case(rpm: float, lam: float, ste: float, mass: float, mic: float, seed: 
     }  # fmt: skip
 
 
+def time_bag(seconds: float, jobs: int) -> None:
+    """Time ``gerotor replay --diagnose`` of a sim_rig bag with encoder, with no cached grid."""
+    import os
+    import tempfile
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'test'))
+    from bagtools import write_rig_bag
+
+    from gerotor_ros.bag.report import replay_and_report
+    from gerotor_ros.core.rig import build_rig
+    from gerotor_ros.specs import MonitoringParams
+
+    values = SIM_RIG_SPECS.validate({'input_speed_rpm': 700.0, 'model.fluctuation_factor': 1.5,
+                                     'model.ste_scale': 0.7, 'seed': 11})  # fmt: skip
+    with tempfile.TemporaryDirectory() as tmp:
+        os.environ['GEROTOR_CACHE_DIR'] = str(Path(tmp) / 'cache')  # a cold start
+        bag = write_rig_bag(build_rig(values), seconds, Path(tmp) / 'bag', 0.5, 500.0)
+        t0 = time.perf_counter()
+        replay_and_report(bag, Path(tmp) / 'plain', MonitoringParams(), 0.0, jobs)
+        t1 = time.perf_counter()
+        doc, _, _ = replay_and_report(bag, Path(tmp) / 'diag', MonitoringParams(), 0.0, jobs,
+                                      diagnose=True)  # fmt: skip
+        t2 = time.perf_counter()
+        os.environ.pop('GEROTOR_CACHE_DIR')
+    ff = doc['diagnosis']['fluctuation_factor']
+    print(f'{seconds:g} s bag (700 rpm, lambda 1.5): replay {t1 - t0:.1f} s, replay --diagnose '
+          f'{t2 - t1:.1f} s (diagnosis {t2 - t1 - (t1 - t0):.1f} s, cold model grid, {jobs} jobs); '
+          f'lambda {ff["estimate"]:.2f} [{ff["low"]:.2f}, {ff["high"]:.2f}]', flush=True)  # fmt: skip
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the accuracy matrix and the healthy cases; print a table and a summary."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -77,8 +109,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument('--seconds', type=float, default=8.0, help='recorded seconds per case')
     ap.add_argument('--jobs', type=int, default=2)
     ap.add_argument('--json', type=Path, help='write the cases to this file')
+    ap.add_argument('--bag-seconds', type=float, default=60.0,
+                    help='length of the bag whose replay --diagnose is timed (0 = skip)')  # fmt: skip
     args = ap.parse_args(argv)
-    seeds = (1,) if args.quick else (1, 2)
+    if args.bag_seconds > 0:
+        time_bag(args.bag_seconds, args.jobs)
+    seeds = (1,) if args.quick else (1, 2, 3)
     cases = []
     k = 0
     for rpm in SPEEDS:

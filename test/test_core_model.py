@@ -161,6 +161,28 @@ def test_a_ramp_follows_the_speed_profile_and_excitations_stay_angle_locked():
     assert out['theta1_rad'][-1] / (2 * np.pi) == pytest.approx(expected_rev, abs=1e-3)
 
 
+def test_a_measured_speed_profile_is_followed_and_integrated_exactly():
+    # The ramp above as measured points: the tabulated reference must give the same motion.
+    ramp = SpeedProfile(700.0, 1400.0, 0.05, 0.2)
+    times = np.array([0.0, 0.05, 0.25, 0.4])
+    table = SpeedProfile.tabulated(times, np.array([700.0, 700.0, 1400.0, 1400.0]), 0.01)
+    a = Simulator(ModelParams.from_mapping(), ramp).run(int(0.4 * FS))
+    b = Simulator(ModelParams.from_mapping(), table).run(int(0.4 * FS))
+    assert np.max(np.abs(a['theta1_rad'] - b['theta1_rad'])) < 1e-6
+    assert np.max(np.abs(a['omega1_rad_s'] - b['omega1_rad_s'])) < 1e-2
+    # A profile that is no ramp: the angle is the speed's integral (trapezoids of the knots).
+    t = np.linspace(0.0, 0.3, 7)
+    rpm = 800.0 + 300.0 * np.sin(2 * np.pi * t / 0.3)
+    wavy = SpeedProfile.tabulated(t, rpm, 0.05)
+    out = Simulator(ModelParams.from_mapping(), wavy).run(int(0.35 * FS))
+    i = int(0.3 * FS) - 1
+    expected = np.sum(0.5 * (rpm[1:] + rpm[:-1]) * 0.05) / 60
+    assert out['theta1_rad'][i] / (2 * np.pi) == pytest.approx(expected, abs=1e-3)
+    speed = out['omega1_rad_s'] * 60 / (2 * np.pi)
+    assert np.mean(speed[-1000:]) == pytest.approx(rpm[-1], rel=3e-3)  # last speed held
+    assert wavy.speed_rpm(0.125) == pytest.approx(np.interp(0.125, t, rpm))
+
+
 def test_impacts_are_reported_at_entries_into_contact():
     sim = Simulator(ModelParams.from_mapping(), SpeedProfile(3000.0))
     sim.run(int(0.1 * FS))
@@ -213,6 +235,10 @@ def test_bad_speed_and_solver_settings_are_rejected():
         SpeedProfile(0.0)
     with pytest.raises(ParameterError, match='ramp needs a positive duration'):
         SpeedProfile(700.0, 3000.0)
+    with pytest.raises(ParameterError, match='tabulated profile needs two'):
+        SpeedProfile.tabulated(np.array([0.0]), np.array([700.0]), 0.05)
+    with pytest.raises(ParameterError, match='input speed must be in'):
+        SpeedProfile.tabulated(np.array([0.0, 1.0]), np.array([700.0, -5.0]), 0.05)
     with pytest.raises(ParameterError, match='substeps must be'):
         Simulator(params, SpeedProfile(700.0), substeps=0)
 

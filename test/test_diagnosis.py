@@ -184,3 +184,23 @@ def test_replay_diagnose_of_a_bag_without_a_shaft_angle_reports_why(tmp_path):
     assert 'no shaft angle' in report['diagnosis']['error']
     assert any(p.startswith('diagnosis:') for p in report['problems'])
     assert 'Not possible' in (out / 'report.html').read_text()
+
+
+def test_on_a_run_up_the_model_follows_the_measured_speed_profile(tmp_path):
+    values = SIM_RIG_SPECS.validate({
+        'input_speed_rpm': 700.0, 'ramp_end_rpm': 1400.0, 'ramp_start_s': 1.0,
+        'ramp_duration_s': 3.0, 'channels': ['accel_x', 'tach'],
+    })  # fmt: skip
+    bag = write_rig_bag(build_rig(values), 5.0, tmp_path / 'bag')
+    out = tmp_path / 'report'
+    run = gerotor('replay', str(bag), '--out', str(out))
+    assert run.returncode == 0, run.stderr
+    report = json.loads((out / 'report.json').read_text())
+    measured, model = report['operating_point'], report['model']
+    assert measured['profile'] == 'varying'
+    assert model['speed'] == 'measured profile'
+    assert model['seconds'] == pytest.approx(5.0, abs=0.3)
+    # The model ran the same run-up, not a constant run at the median speed.
+    assert model['operating_point']['min_speed_rpm'] == pytest.approx(700.0, rel=0.03)
+    assert model['operating_point']['max_speed_rpm'] == pytest.approx(1400.0, rel=0.03)
+    assert 'along the measured speed profile' in (out / 'report.html').read_text()

@@ -54,16 +54,41 @@ SIM_RATES_HZ = (25600.0, 51200.0, 102400.0)
 """Sample rates the simulated rig supports."""
 
 
+FOLLOW_MAX_S = 60.0
+"""Longest stretch of a varying speed profile the model follows (s of the bag)."""
+
+FOLLOW_INTERVAL_S = 0.05
+"""Spacing of the measured speed profile handed to the model (s)."""
+
+
+def followed_profile(result: PipelineResult) -> tuple[SpeedProfile, float] | None:
+    """Return the bag's measured speed profile for the model and the seconds it spans.
+
+    None when the speed is constant (within :data:`CONSTANT_SPEED_SPREAD`) or unknown: the
+    model then runs at the median speed.
+    """
+    op = operating_point(result)
+    if op['profile'] != 'varying':
+        return None
+    t = np.array([s[0] for s in result.speeds])
+    rpm = np.array([s[1] for s in result.speeds])
+    keep = (t - t[0]) <= FOLLOW_MAX_S
+    t, rpm = t[keep] - t[0], rpm[keep]
+    # Frames are stamped at their start: the bag lasts beyond the last speed, held there.
+    return SpeedProfile.tabulated(t, rpm, FOLLOW_INTERVAL_S), min(result.duration_s, FOLLOW_MAX_S)
+
+
 def simulate(
     info: StreamInfo,
     speed_rpm: float,
     seconds: float,
     params: MonitoringParams | None = None,
+    profile: SpeedProfile | None = None,
 ) -> PipelineResult:
-    """Run the model at ``speed_rpm`` with the stream's model parameters and the pipeline.
+    """Run the model at ``speed_rpm`` (or along ``profile``) and the monitors' pipeline.
 
-    The model gets the stream's channels (plus ``accel_x`` and a tach if it lacks them) and
-    the monitors run with the same ``params`` as on the recording.
+    The model gets the stream's model parameters and channels (plus ``accel_x`` and a tach
+    if it lacks them) and the monitors run with the same ``params`` as on the recording.
     """
     model = info.extra.get('model')
     params_model = (
@@ -81,7 +106,12 @@ def simulate(
     if 'tach' not in names:
         names.append('tach')
     rig = SimulatedRig(
-        params_model, sensors, SpeedProfile(speed_rpm), names, info.block_size, seed=1
+        params_model,
+        sensors,
+        profile if profile is not None else SpeedProfile(speed_rpm),
+        names,
+        info.block_size,
+        seed=1,
     )
     sim_info = rig.stream_info()
     blocks = (

@@ -54,8 +54,19 @@ def _operating_text(op: dict[str, Any], model: dict[str, Any]) -> str:
         f'{op["min_speed_rpm"]:.0f}-{op["max_speed_rpm"]:.0f} rpm).'
     )
     if model['seconds'] and model['channels']:
-        text += f' Model simulated {model["seconds"]:g} s at {model["input_speed_rpm"]:.0f} rpm.'
+        if op.get('model_speed') == 'measured profile':
+            text += f' Model simulated {model["seconds"]:.1f} s along the measured speed profile.'
+        else:
+            text += (
+                f' Model simulated {model["seconds"]:g} s at {model["input_speed_rpm"]:.0f} rpm.'
+            )
     return text
+
+
+def _model_operating_point(model: PipelineResult) -> dict[str, Any]:
+    from gerotor_ros.bag.model_compare import operating_point
+
+    return operating_point(model)
 
 
 def build_report(bag: Path, measured: PipelineResult, contents: BagContents, op: dict[str, Any],
@@ -94,6 +105,8 @@ def build_report(bag: Path, measured: PipelineResult, contents: BagContents, op:
             'seconds': model_seconds,
             'input_speed_rpm': op['input_speed_rpm'],
             'parameters': measured.info.extra.get('model'),
+            'speed': op.get('model_speed'),
+            'operating_point': _model_operating_point(model) if model else None,
             'channels': model_channels,
         },
         'comparison': comparison,
@@ -404,7 +417,7 @@ def replay_and_report(
     page : Path
         report.html.
     """
-    from gerotor_ros.bag.model_compare import operating_point, simulate
+    from gerotor_ros.bag.model_compare import followed_profile, operating_point, simulate
 
     recorder = FeatureRecorder() if diagnose else None
     measured, contents = replay_bag(
@@ -418,9 +431,20 @@ def replay_and_report(
             'analysis, no model comparison; give --speed-rpm or the gear train'
         )
     elif model_seconds > 0:
-        if note is not None:
-            note(f'model at {op["input_speed_rpm"]:.0f} rpm for {model_seconds:g} s...')
-        model = simulate(measured.info, op['input_speed_rpm'], model_seconds, params)
+        follow = followed_profile(measured)
+        if follow is None:
+            if note is not None:
+                note(f'model at {op["input_speed_rpm"]:.0f} rpm for {model_seconds:g} s...')
+            model = simulate(measured.info, op['input_speed_rpm'], model_seconds, params)
+        else:
+            # A varying speed: the model follows the measured profile over the bag, so the
+            # averaged levels compare like with like (not a run at the median speed).
+            profile, span_s = follow
+            model_seconds = max(model_seconds, span_s)
+            if note is not None:
+                note(f'model along the measured speed profile for {model_seconds:.1f} s...')
+            model = simulate(measured.info, op['input_speed_rpm'], model_seconds, params, profile)
+        op['model_speed'] = 'measured profile' if follow is not None else 'median speed'
     document = build_report(bag, measured, contents, op, model, model_seconds)
     if recorder is not None:
         document['diagnosis'] = _clean(

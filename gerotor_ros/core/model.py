@@ -58,7 +58,10 @@ _P = (
     'b12', 'b23', 'z1', 'z2', 'zp', 'gamma', 'r2', 'r3', 'Td0', 'lam_amp', 'cav_on', 'cav_scale',
     'motor', 'cm', 'Tin0', 'gated', 'ecc1', 'ecc2', 'ecc3', 'beta1', 'beta2', 'beta3',
     'prof_w0', 'prof_w1', 'prof_ts', 'prof_dt', 'iJ1', 'iJ2', 'iJ3', 'iJp', 'iJm', 'am',
+    'prof_n', 'prof_kdt',
 )  # fmt: skip
+# A tabulated speed profile follows the packed vector: prof_n speeds (rad/s) at
+# t = k prof_kdt, then the reference angles there (rad).
 # Indices into the packed vector, spelled out so numba freezes them as constants.
 _rb1 = 0
 _rb2 = 1
@@ -106,6 +109,9 @@ _iJ3 = 42
 _iJp = 43
 _iJm = 44
 _am = 45
+_prof_n = 46
+_prof_kdt = 47
+_PROF_TABLE = 48
 # Rows of the table array (TABLE_ROWS).
 _T_K12 = 0
 _T_K23 = 1
@@ -125,7 +131,7 @@ _RPM = 60.0 / _TWO_PI
 
 @dataclass(frozen=True)
 class SpeedProfile:
-    """Reference input speed: constant, or a linear ramp between two speeds.
+    """Reference input speed: constant, a linear ramp between two speeds, or tabulated.
 
     Parameters
     ----------
@@ -135,14 +141,42 @@ class SpeedProfile:
         Input speed after the ramp (rpm); ``None`` for a constant speed.
     ramp_start_s, ramp_duration_s : float
         When the ramp starts and how long it lasts (s).
+    knots_rpm : tuple of float
+        A measured profile instead: speeds at t = k ``knot_interval_s`` (rpm), linear in
+        between, the last one held (see :meth:`tabulated`); empty for the analytic forms.
+    knot_interval_s : float
+        Spacing of ``knots_rpm`` (s).
     """
 
     start_rpm: float
     end_rpm: float | None = None
     ramp_start_s: float = 0.0
     ramp_duration_s: float = 0.0
+    knots_rpm: tuple[float, ...] = ()
+    knot_interval_s: float = 0.0
+
+    @classmethod
+    def tabulated(cls, times_s: FloatArray, rpm: FloatArray, interval_s: float) -> SpeedProfile:
+        """Return a profile through measured (time, speed) points, resampled every interval.
+
+        Times are from the start of the simulation; before the first point its speed holds.
+        """
+        times_s, rpm = np.asarray(times_s, dtype=float), np.asarray(rpm, dtype=float)
+        if times_s.size < 2 or not interval_s > 0:
+            raise ParameterError('a tabulated profile needs two points and a positive interval')
+        grid = np.arange(0.0, float(times_s.max()) + interval_s, interval_s)
+        knots = tuple(float(v) for v in np.interp(grid, times_s, rpm))
+        return cls(knots[0], knots_rpm=knots, knot_interval_s=float(interval_s))
 
     def __post_init__(self) -> None:
+        if self.knots_rpm:
+            if len(self.knots_rpm) < 2 or not self.knot_interval_s > 0:
+                raise ParameterError(
+                    'a tabulated profile needs two speeds and a positive interval'
+                )
+            bad = [v for v in self.knots_rpm if not (math.isfinite(v) and 0 < v <= 20000)]
+            if bad:
+                raise ParameterError(f'input speed must be in (0, 20000] rpm, got {bad[0]!r}')
         for value in (self.start_rpm, self.end_rpm):
             if value is not None and not (math.isfinite(value) and 0 < value <= 20000):
                 raise ParameterError(f'input speed must be in (0, 20000] rpm, got {value!r}')
@@ -160,8 +194,19 @@ class SpeedProfile:
             return w0, w0, 1e300, 1.0
         return w0, self.end_rpm / _RPM, self.ramp_start_s, self.ramp_duration_s
 
+    def table(self) -> FloatArray:
+        """Return the tabulated profile for the kernel: speeds (rad/s), then angles (rad)."""
+        if not self.knots_rpm:
+            return np.zeros(0)
+        w = np.asarray(self.knots_rpm) / _RPM
+        angle = np.concatenate([[0.0], np.cumsum(0.5 * (w[1:] + w[:-1]) * self.knot_interval_s)])
+        return np.concatenate([w, angle])
+
     def speed_rpm(self, t: FloatArray | float) -> FloatArray:
         """Return the reference input speed at times ``t`` (rpm)."""
+        if self.knots_rpm:
+            grid = np.arange(len(self.knots_rpm)) * self.knot_interval_s
+            return np.asarray(np.interp(np.asarray(t, dtype=np.float64), grid, self.knots_rpm))
         w0, w1, ts, dt = self.packed()
         frac = np.clip((np.asarray(t, dtype=np.float64) - ts) / dt, 0.0, 1.0)
         return np.asarray((w0 + (w1 - w0) * frac) * _RPM)
@@ -388,9 +433,10 @@ def pack_parameters(train: GearTrain, profile: SpeedProfile) -> FloatArray:
     }  # fmt: skip
     w0, w1, ts, dt = profile.packed()
     values.update(prof_w0=w0, prof_w1=w1, prof_ts=ts, prof_dt=dt)
+    values.update(prof_n=len(profile.knots_rpm), prof_kdt=profile.knot_interval_s)
     for name in ('J1', 'J2', 'J3', 'Jp', 'Jm'):
         values[f'i{name}'] = 1.0 / values[name]
-    return np.array([float(values[name]) for name in _P])
+    return np.concatenate([[float(values[name]) for name in _P], profile.table()])
 
 
 _MASK = TABLE_POINTS - 1
@@ -416,6 +462,18 @@ def _interp(tables: FloatArray, row: int, i: int, j: int, frac: float) -> float:
 @numba.njit(cache=True, error_model='numpy', inline='always')
 def _reference(t: float, P: FloatArray) -> tuple[float, float, float]:
     """Return theta_ref, omega_ref, alpha_ref of the input shaft at time t."""
+    n = int(P[_prof_n])
+    if n > 0:
+        # Tabulated: speed linear between knots (constant acceleration), last speed held.
+        kdt = P[_prof_kdt]
+        k = min(int(t / kdt), n - 1)
+        tau = t - k * kdt
+        w_a = P[_PROF_TABLE + k]
+        theta_a = P[_PROF_TABLE + n + k]
+        if k == n - 1:
+            return theta_a + w_a * tau, w_a, 0.0
+        acc_k = (P[_PROF_TABLE + k + 1] - w_a) / kdt
+        return theta_a + w_a * tau + 0.5 * acc_k * tau * tau, w_a + acc_k * tau, acc_k
     w0 = P[_prof_w0]
     w1 = P[_prof_w1]
     ts = P[_prof_ts]
