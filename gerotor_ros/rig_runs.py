@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from gerotor_ros.core.diagnosis import FeatureRecorder
+from gerotor_ros.core.diagnosis import FeatureRecorder, record_rig
 from gerotor_ros.core.monitoring.pipeline import MonitoringPipeline, PipelineResult
 from gerotor_ros.core.params import load_params_file
 from gerotor_ros.core.rig import build_rig
@@ -108,23 +108,7 @@ def diagnosis_recording(
     encoder's lines and stamped on the DAQ clock, as the ``sim_rig`` node publishes them.
     """
     rig = build_rig(values)
-    info = rig.stream_info()
-    fs = info.sample_rate_hz
     rate = encoder_rate_hz if encoder_rate_hz is not None else values['encoder_rate_hz']
-    step = max(1, round(fs / rate))
-    recorder = FeatureRecorder()
-    recorder.add_info(info)
-    settle_blocks = int(round(settle_s * fs / rig.block_size))
-    blocks = settle_blocks + max(1, int(round(seconds * fs / rig.block_size)))
-    for k in range(blocks):
-        index = rig.next_index
-        block = rig.next_block()
-        if k < settle_blocks:
-            continue
-        stamp_ns = round(index * 1e9 / fs)
-        recorder.add_block(stamp_ns, info.channel_names, block.samples.astype(np.float32))
-        for j in range(-index % step, rig.block_size, step):
-            recorder.add_encoder(
-                stamp_ns + round(j * 1e9 / fs), float(block.truth['encoder_rad'][j])
-            )
+    step = max(1, round(rig.sensors.sample_rate_hz / rate))
+    recorder, _ = record_rig(rig, seconds, settle_s, step)
     return recorder

@@ -49,6 +49,8 @@ from gerotor_ros.core.critical import critical_fluctuation_factors
 from gerotor_ros.core.errors import GerotorError
 from gerotor_ros.core.model import SpeedProfile
 from gerotor_ros.core.model_params import ModelParams
+from gerotor_ros.core.rig import SimulatedRig
+from gerotor_ros.core.sensors import SensorParams
 from gerotor_ros.core.stream import StreamInfo
 
 FloatArray = NDArray[np.float64]
@@ -461,26 +463,21 @@ def grid_setup(recorder: FeatureRecorder, params: ModelParams, speed_rpm: float)
     )  # fmt: skip
 
 
-def model_point(setup: GridSetup, fluctuation: float, ste_scale: float) -> dict[str, Any]:
-    """Run the simulated rig at one grid point through a :class:`FeatureRecorder`.
+def record_rig(
+    rig: SimulatedRig, seconds: float, settle_s: float, encoder_step: int
+) -> tuple[FeatureRecorder, dict[str, float]]:
+    """Feed ``seconds`` of a simulated rig to a new :class:`FeatureRecorder`, as a bag would.
 
-    Returns the speed bin (its coefficients), the contact-loss and back-side-contact
-    fractions of the analysed time.
+    The first ``settle_s`` are dropped; an encoder reading (the rig's quantised input-shaft
+    angle) every ``encoder_step`` samples, stamped on the DAQ clock as the sim_rig node
+    stamps it. Also returns the model's contact-loss and back-side-contact fractions.
     """
-    from gerotor_ros.core.rig import SimulatedRig
-    from gerotor_ros.core.sensors import SensorParams
-
-    params = ModelParams.from_mapping(
-        setup.params, fluctuation_factor=fluctuation, ste_scale=ste_scale
-    )
-    sensors = SensorParams(sample_rate_hz=setup.sample_rate_hz, encoder_lines=setup.encoder_lines)
-    block = 2048
-    rig = SimulatedRig(params, sensors, SpeedProfile(setup.speed_rpm), [setup.channel], block, 0)
-    recorder = FeatureRecorder(setup.channel)
-    recorder.add_info(rig.stream_info())
-    fs = setup.sample_rate_hz
-    settle = int(MODEL_SETTLE_S * fs / block)
-    total = settle + max(1, int(round(setup.seconds * fs / block)))
+    info = rig.stream_info()
+    recorder = FeatureRecorder(info.channel_names[0] if len(info.channel_names) == 1 else None)
+    recorder.add_info(info)
+    fs, block = info.sample_rate_hz, rig.block_size
+    settle = int(round(settle_s * fs / block))
+    total = settle + max(1, int(round(seconds * fs / block)))
     loss = back = kept = 0
     for k in range(total):
         index = rig.next_index
@@ -488,13 +485,33 @@ def model_point(setup: GridSetup, fluctuation: float, ste_scale: float) -> dict[
         if k < settle:
             continue
         stamp = round(index * 1e9 / fs)
-        recorder.add_block(stamp, [setup.channel], out.samples)
-        for j in range(-index % setup.encoder_step, block, setup.encoder_step):
+        recorder.add_block(stamp, info.channel_names, out.samples.astype(np.float32))
+        for j in range(-index % encoder_step, block, encoder_step):
             recorder.add_encoder(stamp + round(j * 1e9 / fs), float(out.truth['encoder_rad'][j]))
         c12, c23 = out.truth['contact12'], out.truth['contact23']
         loss += int(np.count_nonzero((c12 == 0) | (c23 == 0)))
         back += int(np.count_nonzero((c12 < 0) | (c23 < 0)))
         kept += c12.size
+    contact = {
+        'contact_loss_ratio': loss / max(kept, 1),
+        'back_contact_ratio': back / max(kept, 1),
+    }
+    return recorder, contact
+
+
+def model_point(setup: GridSetup, fluctuation: float, ste_scale: float) -> dict[str, Any]:
+    """Run the simulated rig at one grid point through a :class:`FeatureRecorder`.
+
+    Returns the speed bin (its coefficients), the contact-loss and back-side-contact
+    fractions of the analysed time.
+    """
+    params = ModelParams.from_mapping(
+        setup.params, fluctuation_factor=fluctuation, ste_scale=ste_scale
+    )
+    sensors = SensorParams(sample_rate_hz=setup.sample_rate_hz, encoder_lines=setup.encoder_lines)
+    block = 2048
+    rig = SimulatedRig(params, sensors, SpeedProfile(setup.speed_rpm), [setup.channel], block, 0)
+    recorder, contact = record_rig(rig, setup.seconds, MODEL_SETTLE_S, setup.encoder_step)
     bins = recorder.bins(Orders.of(params), min_windows=1)
     if not bins:
         raise DiagnosisError('the model run gave no speed bin (too short?)')
@@ -503,8 +520,7 @@ def model_point(setup: GridSetup, fluctuation: float, ste_scale: float) -> dict[
         'fluctuation_factor': fluctuation,
         'ste_scale': ste_scale,
         'bin': b,
-        'contact_loss_ratio': loss / max(kept, 1),
-        'back_contact_ratio': back / max(kept, 1),
+        **contact,
     }
 
 
