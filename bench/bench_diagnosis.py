@@ -48,17 +48,37 @@ def tolerance(truth: float) -> float:
     return max(0.3, 0.15 * truth)
 
 
+ROBUSTNESS = (
+    # (label, sim_rig overrides, recording options): what the accuracy matrix does not vary.
+    ('cavitation bursts on', {'cavitation_enabled': True, 'cavitation_onset_rpm': 600.0}, {}),
+    ('encoder at 1 kHz', {'encoder_rate_hz': 1000.0}, {}),
+    ('encoder at 200 Hz', {'encoder_rate_hz': 200.0}, {}),
+    (
+        'harmonic5 ripple, motor drive',
+        {'model.drag_waveform': 'harmonic5', 'model.drive_mode': 'motor'},
+        {},
+    ),  # fmt: skip
+    ('accelerometer y only', {'channels': ['accel_y', 'tach']}, {}),
+    ('25.6 kHz', {'sample_rate_hz': 25600.0}, {}),
+    ('no encoder (tach only)', {}, {'encoder': False}),
+)
+"""Variations of the recording the fit was not built on, each at 700 and 2000 rpm."""
+
+
 def run_case(rpm: float, lam: float, ste: float, mass: float, mic: float, seed: int,
-             seconds: float, jobs: int) -> dict:  # fmt: skip
+             seconds: float, jobs: int, overrides: dict | None = None,
+             encoder: bool = True) -> dict:  # fmt: skip
     """Record one case and diagnose it; return truth, answer and timings."""
     values = SIM_RIG_SPECS.validate({
         'input_speed_rpm': rpm, 'seed': seed, 'housing_mass_kg': mass,
         'mic_gain_pa_per_m_s2': mic, 'model.fluctuation_factor': lam, 'model.ste_scale': ste,
+        **(overrides or {}),
     })  # fmt: skip
     t0 = time.perf_counter()
-    recorder = diagnosis_recording(values, seconds)
+    recorder = diagnosis_recording(values, seconds, encoder=encoder)
     t1 = time.perf_counter()
-    d = diagnose(recorder, ModelParams.from_mapping(), jobs=jobs)
+    # The user's model of the rig: what the bag's daq/info says (unknowns reset inside).
+    d = diagnose(recorder, ModelParams.from_mapping(recorder.info.extra['model']), jobs=jobs)
     t2 = time.perf_counter()
     ff = d['fluctuation_factor']
     return {
@@ -139,6 +159,21 @@ def main(argv: list[str] | None = None) -> int:
         print(f'healthy {rpm:6.0f} rpm lambda {lam:4.2f} (critical {truth.contact_loss}): '
               f'margin {r["margin"]["estimate"]} regime {r["regime"]} '
               f'{"ok" if r["healthy_ok"] else "BAD"}', flush=True)  # fmt: skip
+    robust = []
+    if not args.quick:
+        for label, overrides, options in ROBUSTNESS:
+            for rpm, lam, (ste, mass, mic) in ((700.0, 1.5, HIDDEN[0]), (2000.0, 2.5, HIDDEN[1])):
+                r = run_case(rpm, lam, ste, mass, mic, 4, args.seconds, args.jobs, overrides,
+                             **options)  # fmt: skip
+                r['variation'] = label
+                robust.append(r)
+                print(f'{label:32s} {rpm:6.0f} rpm lambda {lam:4.2f}: {r["estimate"]:5.2f} '
+                      f'[{r["low"]:5.2f}, {r["high"]:5.2f}] {"ok " if r["ok"] else "BAD"} '
+                      f'{"covered" if r["covered"] else "MISSED "}', flush=True)  # fmt: skip
+        print(
+            f'robustness: {sum(r["ok"] for r in robust)}/{len(robust)} within tolerance, '
+            f'{sum(r["covered"] for r in robust)}/{len(robust)} covered'
+        )
     n = len(cases)
     ok = sum(c['ok'] for c in cases)
     covered = sum(c['covered'] for c in cases)
@@ -154,7 +189,8 @@ def main(argv: list[str] | None = None) -> int:
         f'median later {later[len(later) // 2]:.1f} s ({args.seconds:g} s recordings)'
     )
     if args.json:
-        args.json.write_text(json.dumps({'cases': cases, 'healthy': healthy}, indent=1))
+        document = {'cases': cases, 'healthy': healthy, 'robustness': robust}
+        args.json.write_text(json.dumps(document, indent=1))
     return 0 if ok == n and covered >= 0.9 * n and all(h['healthy_ok'] for h in healthy) else 1
 
 

@@ -100,15 +100,17 @@ def diagnosis_recording(
     seconds: float,
     settle_s: float = 0.5,
     encoder_rate_hz: float | None = None,
+    encoder: bool = True,
 ) -> FeatureRecorder:
     """Record a rig run the way the diagnosis reads a bag: DAQ blocks and encoder readings.
 
     ``values`` are validated ``sim_rig`` parameters; encoder readings come at
     ``encoder_rate_hz`` (default: the scenario's ``encoder_rate_hz``), quantised to the
-    encoder's lines and stamped on the DAQ clock, as the ``sim_rig`` node publishes them.
+    encoder's lines and stamped on the DAQ clock, as the ``sim_rig`` node publishes them;
+    ``encoder=False`` records none (a rig with a tach only).
     """
     rig = build_rig(values)
     rate = encoder_rate_hz if encoder_rate_hz is not None else values['encoder_rate_hz']
-    step = max(1, round(rig.sensors.sample_rate_hz / rate))
+    step = max(1, round(rig.sensors.sample_rate_hz / rate)) if encoder else 0
     recorder, _ = record_rig(rig, seconds, settle_s, step)
     return recorder

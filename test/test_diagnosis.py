@@ -86,6 +86,29 @@ def test_order_coefficients_and_encoder_count_match_the_signals_that_made_them()
     assert abs(b.vibration['upper'][0]) < 1e-3  # no sideband in this signal
 
 
+def test_a_wrapped_joint_position_gives_the_coefficients_of_a_cumulative_counter():
+    fs, rpm = 51200.0, 1200.0
+    n = int(4 * fs)
+    t = np.arange(n) / fs
+    omega = rpm / 60 * 2 * np.pi
+    theta = omega * t + 5e-4 * np.cos(6 * omega * t)
+    vib = np.cos(36 * theta)[:, None]
+    info = StreamInfo(fs, 1024, (ChannelInfo('accel_x', 'm/s^2'),), 'file', {})
+    results = []
+    for wrap in (False, True):
+        rec = FeatureRecorder()
+        rec.add_info(info)
+        for k in range(0, n, 1024):
+            rec.add_block(round(k * 1e9 / fs), ['accel_x'], vib[k : k + 1024])
+        for k in range(0, n, 102):
+            value = np.angle(np.exp(1j * theta[k])) if wrap else theta[k]  # [-pi, pi]
+            rec.add_encoder(round(k * 1e9 / fs), float(value))
+        (b,) = rec.bins(Orders(6.0, 36.0))
+        results.append((abs(b.encoder['chamber_1'][0]), abs(b.vibration['mesh'][0])))
+    assert results[1] == pytest.approx(results[0], rel=1e-9)
+    assert results[0][0] == pytest.approx(5e-4, rel=0.02)
+
+
 def test_the_grid_never_sees_what_the_recording_should_tell():
     values = rig_values(700.0, 2.5, 0.7)
     rec = diagnosis_recording(values, 1.0)
@@ -115,9 +138,14 @@ def test_the_fluctuation_factor_is_found_with_an_interval_that_covers_it(rpm, la
     assert ff['low'] <= lam <= ff['high'], ff
     assert ff['high'] - ff['low'] < 2.0  # an interval that says something
     assert d['speed_rpm'] == pytest.approx(rpm, rel=1e-3)
-    loss = d['critical_fluctuation_factor']['contact_loss']
+    critical = d['critical_fluctuation_factor']
+    loss = critical['contact_loss']
     assert d['margin']['estimate'] == pytest.approx(loss - ff['estimate'])
-    assert d['margin']['low'] == pytest.approx(loss - ff['high'])
+    # More tooth error, earlier contact loss: the low end takes the worst tooth error allowed.
+    assert critical['contact_loss_at_ste_high'] <= loss
+    assert d['margin']['low'] == pytest.approx(critical['contact_loss_at_ste_high'] - ff['high'])
+    low, high = d['ste_scale_interval']
+    assert low <= d['ste_scale'] <= high
     expected = 'none' if ff['estimate'] < loss else None
     if expected:
         assert d['impact_regime_predicted'] == expected
@@ -135,6 +163,31 @@ def test_a_healthy_recording_gets_a_positive_margin_and_no_impacts_predicted():
     assert d['critical_fluctuation_factor']['contact_loss'] == pytest.approx(
         truth.contact_loss, abs=0.35
     )
+
+
+def test_a_dead_vibration_channel_leaves_the_encoder_to_find_lambda():
+    rig = build_rig(rig_values(700.0, 1.5, 1.0, seed=4))
+    info = rig.stream_info()
+    rec = FeatureRecorder()
+    rec.add_info(info)
+    column = info.channel_names.index('accel_x')
+    for k in range(int(6.5 * 50)):  # 1024-sample blocks at 51.2 kHz
+        index = rig.next_index
+        block = rig.next_block()
+        if k < 25:
+            continue
+        stamp = round(index * 1e9 / 51200)
+        data = block.samples.copy()
+        data[:, column] = 0.0  # the sensor died: a constant output
+        rec.add_block(stamp, info.channel_names, data)
+        for j in range(-index % 102, 1024, 102):
+            rec.add_encoder(stamp + round(j * 1e9 / 51200), float(block.truth['encoder_rad'][j]))
+    d = diagnose(rec, ModelParams.from_mapping(), jobs=2)
+    assert set(d['fit']['features']) == {'encoder_chamber_1', 'encoder_chamber_2'}
+    assert any('no vibration ratio used' in n for n in d['notes'])
+    ff = d['fluctuation_factor']
+    assert abs(ff['estimate'] - 1.5) <= tolerance(1.5)
+    assert ff['low'] <= 1.5 <= ff['high']
 
 
 def test_without_a_shaft_angle_the_diagnosis_says_so():

@@ -28,6 +28,19 @@ def test_sim_rig_stopped_by_sigint_while_publishing_to_a_subscriber_exits_cleanl
     assert 'Traceback' not in node.stderr and 'RCLError' not in node.stderr, node.stderr
 
 
+def _before_the_package_ran(stderr: str) -> bool:
+    """Return whether a SIGINT landed before the first line of gerotor_ros ran.
+
+    On a busy machine 50 ms can still be inside CPython's start-up (its site import: "Fatal
+    Python error: init_import_site") or the console script's import of the package (a
+    KeyboardInterrupt whose traceback has no frame in the package): no code of the node
+    has run to handle it, so the test tries a little later until it lands in the loading.
+    """
+    if 'init_import_site' in stderr:
+        return True
+    return 'KeyboardInterrupt' in stderr and '/gerotor_ros/' not in stderr
+
+
 @pytest.mark.parametrize('delay_s', [0.05, 0.2, 0.4, 0.7, 1.0, 1.5])
 def test_a_node_interrupted_while_it_loads_exits_as_interrupted_without_a_traceback(
     launch, delay_s
@@ -36,9 +49,13 @@ def test_a_node_interrupted_while_it_loads_exits_as_interrupted_without_a_traceb
 
     # band_rms loads rclpy and the compiled kernels: a different moment of that each time
     # (gerotor up's Ctrl-C during start-up once caught rclpy's import: exit code 1).
-    node = launch('band_rms')
-    time.sleep(delay_s)
-    code = node.stop(signal.SIGINT)
+    for _ in range(5):
+        node = launch('band_rms')
+        time.sleep(delay_s)
+        code = node.stop(signal.SIGINT)
+        if not _before_the_package_ran(node.stderr):
+            break
+        delay_s += 0.05
     assert code in (0, 130), node.stderr
     assert 'Traceback' not in node.stderr and 'Error' not in node.stderr, node.stderr
 

@@ -175,7 +175,8 @@ def _diagnosis_html(diagnosis: dict[str, Any] | None) -> str:
     rows = ''.join(
         f'<tr><td>{b["speed_rpm"]:.0f}</td><td>{b["start_s"]:.1f}-{b["end_s"]:.1f}</td>'
         f'<td>{b["fluctuation_factor"]["estimate"]:.2f} [{b["fluctuation_factor"]["low"]:.2f}, '
-        f'{b["fluctuation_factor"]["high"]:.2f}]</td><td>{b["ste_scale"]:.2f}</td>'
+        f'{b["fluctuation_factor"]["high"]:.2f}]</td><td>{b["ste_scale"]:.2f} '
+        f'[{b["ste_scale_interval"][0]:.2f}, {b["ste_scale_interval"][1]:.2f}]</td>'
         f'<td>{_fmt(b["critical_fluctuation_factor"]["contact_loss"])}</td>'
         f'<td>{_fmt(b["critical_fluctuation_factor"]["back_side"])}</td>'
         f'<td>{_fmt(b["margin"]["estimate"])} [{_fmt(b["margin"]["low"])}, '
@@ -187,11 +188,14 @@ def _diagnosis_html(diagnosis: dict[str, Any] | None) -> str:
         f'<td>{v["error"]:.3f}</td><td>{v["allowance"]:.2f}</td><td>{v["residual"]:.2f}</td></tr>'
         for name, v in diagnosis['fit']['features'].items()
     )
+    notes = ''.join(f'<li>{html.escape(n)}</li>' for n in diagnosis.get('notes', []))
+    notes = f'<ul>{notes}</ul>' if notes else ''
     return f"""<h2>Diagnosis: margin to rattle</h2>
 <p>Fluctuation factor lambda (drag torque peak-to-peak / mean) fitted to the model from
 features no housing gain changes (channel {html.escape(str(diagnosis['channel']))}, angle from
 the {diagnosis['angle_source']}); the critical factors are the model's at the fitted tooth-error
-scale. Margin = critical (contact loss) - lambda; intervals 90 %.</p>
+scale. Margin = critical (contact loss) - lambda; intervals 90 %; the margin's low end takes
+the largest tooth-error scale the fit allows.</p>{notes}
 <table><tr><th>speed (rpm)</th><th>bag time (s)</th><th>lambda (-)</th><th>ste_scale (-)</th>
 <th>critical, contact loss (-)</th><th>critical, back side (-)</th><th>margin (-)</th>
 <th>impacts predicted</th></tr>{rows}</table>

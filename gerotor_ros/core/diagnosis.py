@@ -186,7 +186,6 @@ class FeatureRecorder:
         self._tach: list[tuple[int, FloatArray]] = []
         self._enc_t: list[int] = []
         self._enc_theta: list[float] = []
-        self.problems: list[str] = []
 
     def add_info(self, info: StreamInfo) -> None:
         """Use the first stream description; later ones must keep the channel."""
@@ -235,9 +234,20 @@ class FeatureRecorder:
         """
         if not self.has_encoder:
             return None
-        changes = np.abs(np.diff(np.unwrap(np.asarray(self._enc_theta)), 2))
+        changes = np.abs(np.diff(self._encoder_angle(), 2))
         changes = changes[changes > 1e-9]
         return float(changes.min()) if changes.size else None
+
+    def _encoder_angle(self) -> FloatArray:
+        """Return the readings as a continuous angle (rad).
+
+        Counters give a cumulative angle, used as it is (across a gap, too); a joint state
+        wrapped to one turn is unwrapped, which needs under half a turn between readings.
+        """
+        theta = np.asarray(self._enc_theta)
+        if np.ptp(theta) <= 2 * np.pi + 1e-6:
+            return np.asarray(np.unwrap(theta))
+        return theta
 
     def encoder_interval_s(self) -> float | None:
         """Return the median interval between encoder readings (s), or None."""
@@ -269,7 +279,13 @@ class FeatureRecorder:
         # The crossing instant by linear interpolation between the two samples.
         frac = (level - x[edges]) / (x[edges + 1] - x[edges])
         times = t[edges] + frac / fs
-        return times, 2 * np.pi * np.arange(edges.size) / pulses
+        # Across a gap in the data, count the pulses it must have hidden (at the typical
+        # spacing), so the angle after it stays whole turns right.
+        spacing = np.diff(times)
+        typical = float(np.median(spacing))
+        steps = np.where(spacing > 1.5 * typical, np.round(spacing / typical), 1.0)
+        count = np.concatenate([[0.0], np.cumsum(steps)])
+        return times, 2 * np.pi * count / pulses
 
     def bins(self, orders: Orders, min_windows: int = MIN_WINDOWS) -> list[SpeedBin]:
         """Return the speed bins with their averaged order coefficients.
@@ -283,7 +299,7 @@ class FeatureRecorder:
         t0_ns = self._blocks[0][0]
         if self.has_encoder:
             et = (np.asarray(self._enc_t) - t0_ns) * 1e-9
-            etheta = np.unwrap(np.asarray(self._enc_theta))
+            etheta = self._encoder_angle()
         else:
             et, etheta = self._tach_angle(t0_ns)
         order = np.argsort(et, kind='stable')
@@ -334,10 +350,12 @@ class FeatureRecorder:
                         ripple, thw, k * orders.chamber, w
                     )
             xs, ths = x[sel], theta[sel]
-            w = _hann(xs.size)
-            xs = xs - np.average(xs, weights=w)
-            for role, o in vib_orders.items():
-                window['vib'][role] = _coefficient(xs, ths, o, w)
+            # A dead channel (constant output) has no orders: its ratios would be 0 / 0.
+            if np.ptp(xs) > 0:
+                w = _hann(xs.size)
+                xs = xs - np.average(xs, weights=w)
+                for role, o in vib_orders.items():
+                    window['vib'][role] = _coefficient(xs, ths, o, w)
             out.append(window)
         return out
 
@@ -359,7 +377,8 @@ def _group(windows: list[dict[str, Any]], orders: Orders, min_windows: int) -> l
             orders,
         )
         for side, target in (('enc', b.encoder), ('vib', b.vibration)):
-            for role in members[0][side]:
+            # A role some windows lack (a channel dead for a while) averages the others.
+            for role in sorted({r for w in members for r in w[side]}):
                 target[role] = _mean_and_error([w[side][role] for w in members if role in w[side]])
         out.append(b)
     out.sort(key=lambda b: -b.windows)
@@ -469,8 +488,8 @@ def record_rig(
     """Feed ``seconds`` of a simulated rig to a new :class:`FeatureRecorder`, as a bag would.
 
     The first ``settle_s`` are dropped; an encoder reading (the rig's quantised input-shaft
-    angle) every ``encoder_step`` samples, stamped on the DAQ clock as the sim_rig node
-    stamps it. Also returns the model's contact-loss and back-side-contact fractions.
+    angle) every ``encoder_step`` samples (none for 0), stamped on the DAQ clock as the
+    sim_rig node stamps it. Also returns the model's contact-loss and back-side-contact fractions.
     """
     info = rig.stream_info()
     recorder = FeatureRecorder(info.channel_names[0] if len(info.channel_names) == 1 else None)
@@ -486,8 +505,10 @@ def record_rig(
             continue
         stamp = round(index * 1e9 / fs)
         recorder.add_block(stamp, info.channel_names, out.samples.astype(np.float32))
-        for j in range(-index % encoder_step, block, encoder_step):
-            recorder.add_encoder(stamp + round(j * 1e9 / fs), float(out.truth['encoder_rad'][j]))
+        if encoder_step > 0:
+            for j in range(-index % encoder_step, block, encoder_step):
+                t_ns = stamp + round(j * 1e9 / fs)
+                recorder.add_encoder(t_ns, float(out.truth['encoder_rad'][j]))
         c12, c23 = out.truth['contact12'], out.truth['contact23']
         loss += int(np.count_nonzero((c12 == 0) | (c23 == 0)))
         back += int(np.count_nonzero((c12 < 0) | (c23 < 0)))
@@ -634,6 +655,8 @@ class Fit:
     low: float
     high: float
     ste_scale: float
+    ste_low: float
+    ste_high: float
     chi2_min: float
     dof: int
     features: dict[str, dict[str, float]]
@@ -704,6 +727,7 @@ def fit_bin(measured: SpeedBin, points: list[dict[str, Any]]) -> Fit:
     dof = max(1, len(names) - 2)
     threshold = chi2_min + INTERVAL_CHI2 * max(1.0, chi2_min / dof)
     inside = FINE_LAMBDA[profile <= threshold]
+    ste_inside = fine_s[chi2.min(axis=1) <= threshold]
     s_best = float(fine_s[best[0]])
     features = {}
     for f in names:
@@ -718,7 +742,8 @@ def fit_bin(measured: SpeedBin, points: list[dict[str, Any]]) -> Fit:
     curves = {f: {float(s): model[f][i] for i, s in enumerate(STE_GRID)} for f in names}
     return Fit(
         float(FINE_LAMBDA[best[1]]), float(inside.min()), float(inside.max()), s_best,
-        chi2_min, dof, features, (FINE_LAMBDA.copy(), profile), curves,
+        float(ste_inside.min()), float(ste_inside.max()), chi2_min, dof, features,
+        (FINE_LAMBDA.copy(), profile), curves,
     )  # fmt: skip
 
 
@@ -750,9 +775,16 @@ def diagnose_bin(
     model = ModelParams.from_mapping(setup.params, ste_scale=fit.ste_scale)
     critical = critical_fluctuation_factors(model, setup.speed_rpm)
     loss, back = critical.contact_loss, critical.back_side
+    # More tooth error brings contact loss earlier: the margin's low end takes the largest
+    # ste_scale the fit allows (one more search when the data leave ste_scale open).
+    loss_worst = loss
+    if fit.ste_high > 1.05 * fit.ste_scale and loss is not None:
+        worst = ModelParams.from_mapping(setup.params, ste_scale=fit.ste_high)
+        found = critical_fluctuation_factors(worst, setup.speed_rpm).contact_loss
+        loss_worst = loss if found is None else min(loss, found)
 
-    def margin(x: float) -> float | None:
-        return None if loss is None else float(loss - x)
+    def margin(x: float, critical: float | None = loss) -> float | None:
+        return None if critical is None else float(critical - x)
 
     return {
         'speed_rpm': measured.speed_rpm,
@@ -761,10 +793,15 @@ def diagnose_bin(
         'end_s': measured.end_s,
         'fluctuation_factor': {'estimate': fit.estimate, 'low': fit.low, 'high': fit.high},
         'ste_scale': fit.ste_scale,
-        'critical_fluctuation_factor': {'contact_loss': loss, 'back_side': back},
+        'ste_scale_interval': [fit.ste_low, fit.ste_high],
+        'critical_fluctuation_factor': {
+            'contact_loss': loss,
+            'back_side': back,
+            'contact_loss_at_ste_high': loss_worst,
+        },
         'margin': {
             'estimate': margin(fit.estimate),
-            'low': margin(fit.high),
+            'low': margin(fit.high, loss_worst),
             'high': margin(fit.low),
         },
         'impact_regime_predicted': _regime(fit.estimate, loss, back),
@@ -840,6 +877,17 @@ def diagnose(
     top['bins'] = results
     top['channel'] = recorder.channel
     top['angle_source'] = 'encoder' if recorder.has_encoder else 'tach'
+    used = set(top['fit']['features'])
+    notes = []
+    if not any(f.startswith('encoder_') for f in used):
+        notes.append('no input-shaft encoder readings: lambda from vibration ratios only')
+    if not any(f.startswith('vibration_') for f in used):
+        notes.append(
+            f'no vibration ratio used (channel {recorder.channel} dead, or its orders above '
+            f'{VIBRATION_MAX_HZ:g} Hz): the tooth-error scale is barely observed, so the '
+            "margin's low end uses the largest one the fit allows"
+        )
+    top['notes'] = notes
     top['model_parameters'] = {k: v for k, v in unknowns_removed(params).as_dict().items()
                                if k not in MODEL_UNKNOWNS}  # fmt: skip
     return top
