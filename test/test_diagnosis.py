@@ -109,6 +109,29 @@ def test_a_wrapped_joint_position_gives_the_coefficients_of_a_cumulative_counter
     assert results[0][0] == pytest.approx(5e-4, rel=0.02)
 
 
+@pytest.mark.parametrize(('reading_hz', 'seen'), [(500.0, True), (200.0, False), (400.0, False)])
+def test_a_chamber_ripple_the_encoder_readings_alias_to_0_hz_or_nyquist_is_left_out(
+    reading_hz, seen
+):
+    fs, rpm = 51200.0, 2000.0  # chamber order 6: 200 Hz
+    n = int(4 * fs)
+    t = np.arange(n) / fs
+    omega = rpm / 60 * 2 * np.pi
+    theta = omega * t + 5e-4 * np.cos(6 * omega * t)
+    info = StreamInfo(fs, 1024, (ChannelInfo('accel_x', 'm/s^2'),), 'file', {})
+    rec = FeatureRecorder()
+    rec.add_info(info)
+    vib = np.cos(36 * theta)[:, None]
+    for k in range(0, n, 1024):
+        rec.add_block(round(k * 1e9 / fs), ['accel_x'], vib[k : k + 1024])
+    for k in range(0, n, round(fs / reading_hz)):
+        rec.add_encoder(round(k * 1e9 / fs), float(theta[k]))
+    (b,) = rec.bins(Orders(6.0, 36.0))
+    assert ('chamber_1' in b.encoder) is seen
+    if seen:
+        assert abs(b.encoder['chamber_1'][0]) == pytest.approx(5e-4, rel=0.02)
+
+
 def test_the_grid_never_sees_what_the_recording_should_tell():
     values = rig_values(700.0, 2.5, 0.7)
     rec = diagnosis_recording(values, 1.0)

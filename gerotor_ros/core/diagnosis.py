@@ -345,10 +345,12 @@ class FeatureRecorder:
             if self.has_encoder and n_enc >= 16:
                 ripple = thw - np.polyval(fit, u)
                 w = _hann(n_enc)
+                rate = (n_enc - 1) / span
                 for k in (1, 2):
-                    window['enc'][f'chamber_{k}'] = _coefficient(
-                        ripple, thw, k * orders.chamber, w
-                    )
+                    if _resolvable(k * orders.chamber * rpm / 60.0, rate):
+                        window['enc'][f'chamber_{k}'] = _coefficient(
+                            ripple, thw, k * orders.chamber, w
+                        )
             xs, ths = x[sel], theta[sel]
             # A dead channel (constant output) has no orders: its ratios would be 0 / 0.
             if np.ptp(xs) > 0:
@@ -358,6 +360,17 @@ class FeatureRecorder:
                     window['vib'][role] = _coefficient(xs, ths, o, w)
             out.append(window)
         return out
+
+
+def _resolvable(f_hz: float, rate_hz: float) -> bool:
+    """Return whether readings at ``rate_hz`` see a tone at ``f_hz`` well enough.
+
+    Above the readings' Nyquist frequency the angle-domain projection still finds the tone
+    (it is sampled at known angles), unless it aliases near 0 Hz, where the detrend takes
+    it, or near rate/2, where its sampled amplitude depends on its phase.
+    """
+    alias = abs(f_hz - rate_hz * round(f_hz / rate_hz))
+    return 0.05 * rate_hz <= alias <= 0.45 * rate_hz
 
 
 def _group(windows: list[dict[str, Any]], orders: Orders, min_windows: int) -> list[SpeedBin]:
@@ -880,7 +893,16 @@ def diagnose(
     used = set(top['fit']['features'])
     notes = []
     if not any(f.startswith('encoder_') for f in used):
-        notes.append('no input-shaft encoder readings: lambda from vibration ratios only')
+        interval = recorder.encoder_interval_s()
+        if interval:
+            chamber_hz = Orders.of(params).chamber * top['speed_rpm'] / 60.0
+            notes.append(
+                f'encoder readings every {interval * 1e3:.1f} ms cannot resolve the chamber '
+                f'order ({chamber_hz:.0f} Hz aliases near 0 Hz or their Nyquist frequency): '
+                'lambda from vibration ratios only'
+            )
+        else:
+            notes.append('no input-shaft encoder readings: lambda from vibration ratios only')
     if not any(f.startswith('vibration_') for f in used):
         notes.append(
             f'no vibration ratio used (channel {recorder.channel} dead, or its orders above '
