@@ -115,7 +115,7 @@ def time_bag(seconds: float, jobs: int) -> None:
         doc, _, _ = replay_and_report(bag, Path(tmp) / 'diag', MonitoringParams(), 0.0, jobs,
                                       diagnose=True)  # fmt: skip
         t2 = time.perf_counter()
-        os.environ.pop('GEROTOR_CACHE_DIR')
+        os.environ['GEROTOR_CACHE_DIR'] = tempfile.mkdtemp(prefix='gerotor_grid_')
     ff = doc['diagnosis']['fluctuation_factor']
     print(f'{seconds:g} s bag (700 rpm, lambda 1.5): replay {t1 - t0:.1f} s, replay --diagnose '
           f'{t2 - t1:.1f} s (diagnosis {t2 - t1 - (t1 - t0):.1f} s, cold model grid, {jobs} jobs); '
@@ -132,6 +132,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument('--bag-seconds', type=float, default=60.0,
                     help='length of the bag whose replay --diagnose is timed (0 = skip)')  # fmt: skip
     args = ap.parse_args(argv)
+    # A cold grid cache of its own: the timings include the model grids, as on a new rig.
+    import os
+    import tempfile
+
+    os.environ['GEROTOR_CACHE_DIR'] = tempfile.mkdtemp(prefix='gerotor_grid_')
     if args.bag_seconds > 0:
         time_bag(args.bag_seconds, args.jobs)
     seeds = (1,) if args.quick else (1, 2, 3)
