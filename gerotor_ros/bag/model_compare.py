@@ -10,7 +10,7 @@ from gerotor_ros.core.model import SpeedProfile
 from gerotor_ros.core.model_params import ModelParams
 from gerotor_ros.core.monitoring.pipeline import PipelineResult, run_stream
 from gerotor_ros.core.rig import SimulatedRig
-from gerotor_ros.core.sensors import SensorParams
+from gerotor_ros.core.sensors import DAQ_RATES_HZ, SensorParams
 from gerotor_ros.core.stream import StreamInfo
 from gerotor_ros.specs import MonitoringParams
 
@@ -48,10 +48,6 @@ def operating_point(result: PipelineResult) -> dict[str, Any]:
             {'t_s': float(a), 'rpm': float(b)} for a, b in zip(t[::step], rpm[::step])
         ],
     }
-
-
-SIM_RATES_HZ = (25600.0, 51200.0, 102400.0)
-"""Sample rates the simulated rig supports."""
 
 
 FOLLOW_MAX_S = 60.0
@@ -95,7 +91,7 @@ def simulate(
         ModelParams.from_mapping(model) if isinstance(model, dict) else ModelParams.from_mapping()
     )
     fs = info.sample_rate_hz
-    rate = fs if fs in SIM_RATES_HZ else 51200.0
+    rate = fs if fs in DAQ_RATES_HZ else 51200.0
     cavitation = bool(info.extra.get('cavitation_enabled', False))
     sensors = SensorParams(sample_rate_hz=rate, cavitation_enabled=cavitation)
     names = [

@@ -50,7 +50,7 @@ from gerotor_ros.core.errors import GerotorError
 from gerotor_ros.core.model import SpeedProfile
 from gerotor_ros.core.model_params import ModelParams
 from gerotor_ros.core.rig import SimulatedRig
-from gerotor_ros.core.sensors import SensorParams
+from gerotor_ros.core.sensors import DAQ_RATES_HZ, SensorParams
 from gerotor_ros.core.stream import StreamInfo
 
 FloatArray = NDArray[np.float64]
@@ -463,9 +463,6 @@ class GridSetup:
     seconds: float = MODEL_SECONDS
 
 
-SIM_RATES_HZ = (25600.0, 51200.0, 102400.0)
-"""Sample rates the simulated rig supports."""
-
 MODEL_UNKNOWNS = {'fluctuation_factor': 0.0, 'ste_scale': 1.0, 'cavitation_onset_rpm': 0.0}
 """Model parameters a recording cannot tell (set per grid point or switched off)."""
 
@@ -481,7 +478,7 @@ def grid_setup(recorder: FeatureRecorder, params: ModelParams, speed_rpm: float)
     if info is None or recorder.channel is None:
         raise DiagnosisError('no stream description or vibration channel')
     fs = info.sample_rate_hz
-    rate = fs if fs in SIM_RATES_HZ else 51200.0
+    rate = fs if fs in DAQ_RATES_HZ else 51200.0
     channel = recorder.channel
     if channel not in ('accel_x', 'accel_y', 'accel_z', 'mic'):
         channel = 'mic' if channel.startswith('mic') else 'accel_x'
