@@ -57,13 +57,14 @@ FOLLOW_INTERVAL_S = 0.05
 """Spacing of the measured speed profile handed to the model (s)."""
 
 
-def followed_profile(result: PipelineResult) -> tuple[SpeedProfile, float] | None:
+def followed_profile(
+    result: PipelineResult, op: dict[str, Any]
+) -> tuple[SpeedProfile, float] | None:
     """Return the bag's measured speed profile for the model and the seconds it spans.
 
-    None when the speed is constant (within :data:`CONSTANT_SPEED_SPREAD`) or unknown: the
-    model then runs at the median speed.
+    ``op`` is the result's :func:`operating_point`. None when the speed is constant (within
+    :data:`CONSTANT_SPEED_SPREAD`) or unknown: the model then runs at the median speed.
     """
-    op = operating_point(result)
     if op['profile'] != 'varying':
         return None
     t = np.array([s[0] for s in result.speeds])

@@ -12,6 +12,7 @@ from typing import Any
 
 import numpy as np
 
+from gerotor_ros.bag.model_compare import followed_profile, operating_point, simulate
 from gerotor_ros.bag.replay import ProgressCallback, replay_bag
 from gerotor_ros.bag.store import BagContents
 from gerotor_ros.core.diagnosis import DiagnosisError, FeatureRecorder
@@ -63,12 +64,6 @@ def _operating_text(op: dict[str, Any], model: dict[str, Any]) -> str:
     return text
 
 
-def _model_operating_point(model: PipelineResult) -> dict[str, Any]:
-    from gerotor_ros.bag.model_compare import operating_point
-
-    return operating_point(model)
-
-
 def build_report(bag: Path, measured: PipelineResult, contents: BagContents, op: dict[str, Any],
                  model: PipelineResult | None, model_seconds: float) -> dict[str, Any]:  # fmt: skip
     """Return the report.json document."""
@@ -106,7 +101,7 @@ def build_report(bag: Path, measured: PipelineResult, contents: BagContents, op:
             'input_speed_rpm': op['input_speed_rpm'],
             'parameters': measured.info.extra.get('model'),
             'speed': op.get('model_speed'),
-            'operating_point': _model_operating_point(model) if model else None,
+            'operating_point': operating_point(model) if model else None,
             'channels': model_channels,
         },
         'comparison': comparison,
@@ -421,8 +416,6 @@ def replay_and_report(
     page : Path
         report.html.
     """
-    from gerotor_ros.bag.model_compare import followed_profile, operating_point, simulate
-
     recorder = FeatureRecorder() if diagnose else None
     measured, contents = replay_bag(
         bag, progress, jobs=jobs, params=params, window_s=window_s, recorder=recorder
@@ -435,7 +428,7 @@ def replay_and_report(
             'analysis, no model comparison; give --speed-rpm or the gear train'
         )
     elif model_seconds > 0:
-        follow = followed_profile(measured)
+        follow = followed_profile(measured, op)
         if follow is None:
             if note is not None:
                 note(f'model at {op["input_speed_rpm"]:.0f} rpm for {model_seconds:g} s...')
