@@ -1,23 +1,27 @@
 """ament_python build of gerotor_ros (also installable with pip into a virtual environment)."""
 
+import importlib.util
+import sys
 from glob import glob
+from pathlib import Path
 
 from setuptools import find_packages, setup
 
 PACKAGE = 'gerotor_ros'
-# One console script per node (gerotor_ros/nodes/<name>.py exposes main()).
-NODES = [
-    'band_rms',
-    'daq',
-    'detector',
-    'encoder',
-    'foxglove',
-    'monitors',
-    'player',
-    'recorder',
-    'sim_rig',
-    'tsa',
-]
+
+
+def _executables() -> list[str]:
+    """Return the console-script entries of gerotor_ros/executables.py (the one list).
+
+    Loaded by path: the package's dependencies need not exist when setup.py runs.
+    """
+    path = Path(__file__).resolve().parent / PACKAGE / 'executables.py'
+    spec = importlib.util.spec_from_file_location('gerotor_executables', path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module  # dataclasses resolve the module by name
+    spec.loader.exec_module(module)
+    return [e.entry_point for e in module.EXECUTABLES]
+
 
 setup(
     name=PACKAGE,
@@ -45,7 +49,6 @@ setup(
     license='Apache-2.0',
     python_requires='>=3.10',
     entry_points={
-        'console_scripts': [f'{node} = {PACKAGE}.nodes.{node}:main' for node in NODES]
-        + [f'gerotor = {PACKAGE}.cli:main'],
+        'console_scripts': [*_executables(), f'gerotor = {PACKAGE}.cli:main'],
     },
 )

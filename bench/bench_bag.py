@@ -27,10 +27,10 @@ from pathlib import Path
 
 import numpy as np
 
-from gerotor_ros.core.model import SpeedProfile
-from gerotor_ros.core.model_params import ModelParams
-from gerotor_ros.core.rig import SimulatedRig
-from gerotor_ros.core.sensors import SensorParams
+from gerotor_ros.core.model.profile import SpeedProfile
+from gerotor_ros.core.model.params import ModelParams
+from gerotor_ros.core.rig.simulated import SimulatedRig
+from gerotor_ros.core.rig.sensors import SensorParams
 from gerotor_ros.ros.runtime import FAST_DISCOVERY_PROFILE
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'test'))

@@ -32,8 +32,8 @@ from gerotor_ros.bag.replay import replay_bag  # noqa: E402
 def sim_rig_cases(tmp: Path) -> list[tuple[str, Path, dict[str, float]]]:
     """Record the four scenarios offline (the rig model, no ROS): (name, bag, onsets)."""
     from gerotor_ros.core.params import load_params_file
-    from gerotor_ros.core.rig import build_rig
-    from gerotor_ros.specs import SIM_RIG_SPECS as SPECS
+    from gerotor_ros.core.rig.simulated import build_rig
+    from gerotor_ros.core.rig.config import SIM_RIG_SPECS as SPECS
     from gerotor_ros.paths import config_dir, scenario_file
 
     from bagtools import write_rig_bag

@@ -21,11 +21,12 @@ import sys
 import time
 from pathlib import Path
 
-from gerotor_ros.core.critical import critical_fluctuation_factors
-from gerotor_ros.core.diagnosis import diagnose
-from gerotor_ros.core.model_params import ModelParams
-from gerotor_ros.rig_runs import diagnosis_recording
-from gerotor_ros.specs import SIM_RIG_SPECS
+from gerotor_ros.core.model.critical import critical_fluctuation_factors
+from gerotor_ros.core.diagnosis.verdict import diagnose
+from gerotor_ros.core.model.params import ModelParams
+from gerotor_ros.cache import grid_store
+from gerotor_ros.study.rig_runs import diagnosis_recording
+from gerotor_ros.core.rig.config import SIM_RIG_SPECS
 
 HIDDEN = (
     # (ste_scale, housing_mass_kg, mic_gain_pa_per_m_s2): what the fit is not told; the
@@ -78,7 +79,12 @@ def run_case(rpm: float, lam: float, ste: float, mass: float, mic: float, seed: 
     recorder = diagnosis_recording(values, seconds, encoder=encoder)
     t1 = time.perf_counter()
     # The user's model of the rig: what the bag's daq/info says (unknowns reset inside).
-    d = diagnose(recorder, ModelParams.from_mapping(recorder.info.extra['model']), jobs=jobs)
+    d = diagnose(
+        recorder,
+        ModelParams.from_mapping(recorder.info.extra['model']),
+        jobs=jobs,
+        store=grid_store(),
+    )
     t2 = time.perf_counter()
     ff = d['fluctuation_factor']
     return {
@@ -101,8 +107,8 @@ def time_bag(seconds: float, jobs: int) -> None:
     from bagtools import write_rig_bag
 
     from gerotor_ros.bag.report import replay_and_report
-    from gerotor_ros.core.rig import build_rig
-    from gerotor_ros.specs import MonitoringParams
+    from gerotor_ros.core.rig.simulated import build_rig
+    from gerotor_ros.core.monitoring.config import MonitoringParams
 
     values = SIM_RIG_SPECS.validate({'input_speed_rpm': 700.0, 'model.fluctuation_factor': 1.5,
                                      'model.ste_scale': 0.7, 'seed': 11})  # fmt: skip

@@ -10,7 +10,7 @@ Run: ``.venv/bin/python bench/bench_fleet.py [--bags 40] [--seconds 20]``.
   each worker process (sampled every 0.2 s) against the peak of ``gerotor replay`` of one
   of the bags alone, and a rerun with nothing new (every report current);
 - the cost of one hour of a rig recording (4 channels x 51.2 kHz from the simulated rig):
-  ``gerotor fleet`` of one bag of ``--rig-seconds`` with 1 worker, from which the README
+  ``gerotor fleet`` of one bag of ``--rig-seconds`` with 1 worker, from which docs/fleet.md
   estimates what a 32-worker cluster does with 1000 one-hour bags.
 """
 
@@ -85,10 +85,10 @@ def replay_peak(bag: Path, out: Path) -> float:
 
 def rig_bag(path: Path, seconds: float) -> Path:
     """Write ``seconds`` of the simulated rig's 4-channel stream (4 s of blocks, repeated)."""
-    from gerotor_ros.core.model import SpeedProfile
-    from gerotor_ros.core.model_params import ModelParams
-    from gerotor_ros.core.rig import SimulatedRig
-    from gerotor_ros.core.sensors import SensorParams
+    from gerotor_ros.core.model.profile import SpeedProfile
+    from gerotor_ros.core.model.params import ModelParams
+    from gerotor_ros.core.rig.simulated import SimulatedRig
+    from gerotor_ros.core.rig.sensors import SensorParams
 
     names = ['accel_x', 'accel_y', 'mic', 'tach']
     rig = SimulatedRig(

@@ -9,9 +9,10 @@ from __future__ import annotations
 import os
 import time
 
-from gerotor_ros.core.analysis import Protocol, run_sweep
-from gerotor_ros.core.model import Simulator, SpeedProfile, reference_solution
-from gerotor_ros.core.model_params import ModelParams
+from gerotor_ros.core.model.analysis import Protocol, run_sweep
+from gerotor_ros.core.model.simulator import Simulator, reference_solution
+from gerotor_ros.core.model.profile import SpeedProfile
+from gerotor_ros.core.model.params import ModelParams
 
 FS = 51200.0
 

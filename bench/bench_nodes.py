@@ -88,7 +88,8 @@ def run(channels: int, seconds: float, block: int = 1024) -> float:
 
     from gerotor_ros.core.stream import ChannelInfo, StreamInfo
     from gerotor_ros.ros import qos
-    from gerotor_ros.ros.frames import frames_message, info_message, stamp_to_ns
+    from gerotor_ros.ros.frames import frames_message, info_message
+    from gerotor_ros.core.stream import stamp_to_ns
 
     env = dict(os.environ, ROS_DOMAIN_ID=str(210 + channels), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
                FASTDDS_DEFAULT_PROFILES_FILE=str(FAST_DISCOVERY_PROFILE))  # fmt: skip
@@ -136,10 +137,10 @@ def run(channels: int, seconds: float, block: int = 1024) -> float:
             'sim_rig', ['-p', f'duration_s:={seconds + 5}', '-p', f'block_size:={block}'], env, tmp
         )
     else:
-        from gerotor_ros.core.model import SpeedProfile
-        from gerotor_ros.core.model_params import ModelParams
-        from gerotor_ros.core.rig import SimulatedRig
-        from gerotor_ros.core.sensors import SensorParams
+        from gerotor_ros.core.model.profile import SpeedProfile
+        from gerotor_ros.core.model.params import ModelParams
+        from gerotor_ros.core.rig.simulated import SimulatedRig
+        from gerotor_ros.core.rig.sensors import SensorParams
 
         rig = SimulatedRig(ModelParams.from_mapping(), SensorParams(), SpeedProfile(700.0),
                            ['accel_x', 'accel_y', 'mic', 'tach'], block, 0)  # fmt: skip

@@ -23,11 +23,12 @@ import numpy as np
 from scipy import signal as sps
 from scipy.interpolate import PchipInterpolator
 
-from gerotor_ros.core.model import SpeedProfile
-from gerotor_ros.core.model_params import ModelParams
-from gerotor_ros.core.monitor import AngleSource, ChannelMonitor, MonitorConfig
-from gerotor_ros.core.rig import SimulatedRig
-from gerotor_ros.core.sensors import SensorParams
+from gerotor_ros.core.model.profile import SpeedProfile
+from gerotor_ros.core.model.params import ModelParams
+from gerotor_ros.core.monitoring.chain import AngleSource, ChannelMonitor
+from gerotor_ros.core.monitoring.config import MonitorConfig
+from gerotor_ros.core.rig.simulated import SimulatedRig
+from gerotor_ros.core.rig.sensors import SensorParams
 from gerotor_ros.core.signal.bands import Band, band_levels
 from gerotor_ros.core.signal.order import detect_pulses, train_shafts
 from gerotor_ros.core.signal.spectra import envelope_spectrum

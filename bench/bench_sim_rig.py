@@ -13,10 +13,10 @@ import time
 from pathlib import Path
 
 import gerotor_ros.ros  # noqa: F401  (environment for the node process)
-from gerotor_ros.core.model import SpeedProfile
-from gerotor_ros.core.model_params import ModelParams
-from gerotor_ros.core.rig import SimulatedRig
-from gerotor_ros.core.sensors import SensorParams
+from gerotor_ros.core.model.profile import SpeedProfile
+from gerotor_ros.core.model.params import ModelParams
+from gerotor_ros.core.rig.simulated import SimulatedRig
+from gerotor_ros.core.rig.sensors import SensorParams
 from gerotor_ros.ros.runtime import FAST_DISCOVERY_PROFILE
 
 CHANNELS = ['accel_x', 'accel_y', 'mic', 'tach']

@@ -23,6 +23,7 @@ from pathlib import Path
 
 import gerotor_ros.ros  # noqa: F401
 from gerotor_ros.bag.info import bag_info
+from gerotor_ros.executables import MONITOR_NODES
 from gerotor_ros.ros.runtime import FAST_DISCOVERY_PROFILE
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'test'))
@@ -30,7 +31,7 @@ from proctools import node_pid  # noqa: E402
 
 BIN = Path(sys.executable).parent
 PAGE = os.sysconf('SC_PAGE_SIZE')
-NODES = ('sim_rig', 'band_rms', 'tsa', 'detector', 'monitors', 'recorder')
+NODES = ('sim_rig', *MONITOR_NODES, 'monitors', 'recorder')
 
 
 def node_pids(domain: str) -> dict[str, int]:

@@ -2,7 +2,7 @@
 
 The coupling stiffness and the mesh phase gamma between the idler's meshes are not given by
 the paper (model_spec 2.8, 3.3); this scan shows which checklist items each choice passes.
-Prints the markdown rows of the README table ("Findings against the study").
+Prints the markdown rows of the sensitivity table in docs/study.md.
 
     .venv/bin/python bench/study_sensitivity.py        # about 2.5 min on 2 cores
 """
@@ -10,7 +10,7 @@ Prints the markdown rows of the README table ("Findings against the study").
 from __future__ import annotations
 
 from gerotor_ros import checklist
-from gerotor_ros.core.model_params import ModelParams
+from gerotor_ros.core.model.params import ModelParams
 
 GAMMAS = (0.37, 0.39)
 COUPLINGS_NM_RAD = (2.5e3, 3e3, 3.5e3, 4e3, 5e3, 1e12)

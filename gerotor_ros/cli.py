@@ -1,4 +1,9 @@
-"""The ``gerotor`` command. Model runs, sweeps, bag tools and reports need no ROS graph."""
+"""The ``gerotor`` command. Model runs, sweeps, bag tools and reports need no ROS graph.
+
+Why this module is long (~600 lines): it is the whole command-line surface, the argparse
+tree and one thin ``_cmd_*`` function per command that hands over to the packages below;
+no logic of its own lives here, and ``gerotor -h`` reads from one place.
+"""
 
 from __future__ import annotations
 
@@ -15,20 +20,8 @@ import yaml
 
 from gerotor_ros.core.errors import GerotorError
 from gerotor_ros.core.params import load_params_file
-from gerotor_ros.specs import node_params, node_specs
-
-NODE_MODULES = {
-    'band_rms': 'gerotor_ros.nodes.band_rms',
-    'daq': 'gerotor_ros.nodes.daq',
-    'encoder': 'gerotor_ros.nodes.encoder',
-    'foxglove': 'gerotor_ros.nodes.foxglove',
-    'detector': 'gerotor_ros.nodes.detector',
-    'player': 'gerotor_ros.nodes.player',
-    'recorder': 'gerotor_ros.nodes.recorder',
-    'tsa': 'gerotor_ros.nodes.tsa',
-    'sim_rig': 'gerotor_ros.nodes.sim_rig',
-}
-"""Executable name to module; every module's ``SPECS`` is its entry of ``NODE_SPECS``."""
+from gerotor_ros.executables import NODE_NAMES
+from gerotor_ros.specs import monitoring_params, node_params, node_specs
 
 
 def _cmd_params(args: argparse.Namespace) -> int:
@@ -44,7 +37,7 @@ def _cmd_params(args: argparse.Namespace) -> int:
 
 
 def _model_params(args: argparse.Namespace) -> Any:
-    from gerotor_ros.core.model_params import ModelParams
+    from gerotor_ros.core.model.params import ModelParams
 
     values: dict[str, Any] = {}
     if args.params:
@@ -68,7 +61,7 @@ def _model_params(args: argparse.Namespace) -> Any:
 
 
 def _protocol(args: argparse.Namespace) -> Any:
-    from gerotor_ros.core.analysis import Protocol
+    from gerotor_ros.core.model.analysis import Protocol
 
     return Protocol(
         mesh_periods=args.mesh_periods,
@@ -81,7 +74,7 @@ def _protocol(args: argparse.Namespace) -> Any:
 
 
 def _cmd_model_run(args: argparse.Namespace) -> int:
-    from gerotor_ros.study import run_point
+    from gerotor_ros.study.sweeps import run_point
 
     path = run_point(_model_params(args), args.speed_rpm, _protocol(args), Path(args.out))
     print(f'wrote {path} (+ run.csv, spectra.csv, run.png)')
@@ -89,7 +82,7 @@ def _cmd_model_run(args: argparse.Namespace) -> int:
 
 
 def _cmd_model_sweep(args: argparse.Namespace) -> int:
-    from gerotor_ros.study import write_sweep
+    from gerotor_ros.study.sweeps import write_sweep
 
     path = write_sweep(
         args.kind,
@@ -104,7 +97,7 @@ def _cmd_model_sweep(args: argparse.Namespace) -> int:
 
 
 def _cmd_model_critical(args: argparse.Namespace) -> int:
-    from gerotor_ros.core.critical import critical_fluctuation_factors
+    from gerotor_ros.core.model.critical import critical_fluctuation_factors
 
     params = _model_params(args)
     rows = []
@@ -126,7 +119,7 @@ def _cmd_model_critical(args: argparse.Namespace) -> int:
 
 
 def _cmd_model_checklist(args: argparse.Namespace) -> int:
-    from gerotor_ros.checklist import plot_checklist, run_checklist
+    from gerotor_ros.study.checklist import plot_checklist, run_checklist
 
     out = Path(args.out)
     if not _writable_dir(out):
@@ -143,7 +136,7 @@ def _cmd_model_checklist(args: argparse.Namespace) -> int:
 
 
 def _cmd_up(args: argparse.Namespace) -> int:
-    from gerotor_ros.bringup import run_up
+    from gerotor_ros.ros.bringup import run_up
 
     record = Path(args.record) if args.record else None
     status = run_up(
@@ -161,7 +154,7 @@ def _cmd_up(args: argparse.Namespace) -> int:
     print(f'{len(raised)} alert level change(s) to WARN/ERROR; node logs in {logs}')
     if record is not None:
         print(f'bag: {record}')
-    # 0 clean, 3 nodes crashed and were restarted, 1 a node failed (README, gerotor up).
+    # 0 clean, 3 nodes crashed and were restarted, 1 a node failed (docs/nodes.md, gerotor up).
     return status.exit_code
 
 
@@ -219,7 +212,7 @@ def _cmd_replay(args: argparse.Namespace) -> int:
         return 2
     model_params = None
     if args.model_params:
-        from gerotor_ros.core.model_params import ModelParams
+        from gerotor_ros.core.model.params import ModelParams
 
         values = load_params_file(args.model_params, 'model')
         if not values:  # a sim_rig file: its model.* parameters
@@ -255,7 +248,8 @@ def _cmd_replay(args: argparse.Namespace) -> int:
 
 def _cmd_fleet(args: argparse.Namespace) -> int:
     from gerotor_ros.fleet.bags import find_bags
-    from gerotor_ros.fleet.run import FleetSettings, run_fleet
+    from gerotor_ros.fleet.run import run_fleet
+    from gerotor_ros.fleet.settings import FleetSettings
 
     if args.window_s <= 0 or args.workers < 0 or args.model_seconds < 0:
         print(
@@ -303,9 +297,7 @@ def _cmd_fleet(args: argparse.Namespace) -> int:
 
 def _monitoring_params(args: argparse.Namespace) -> Any:
     """Return the monitors' parameters of replay-like commands (files, then options)."""
-    from gerotor_ros.specs import MonitoringParams
-
-    params = MonitoringParams.from_files(args.params_file or [])
+    params = monitoring_params(args.params_file or [])
     if args.baseline:
         params = params.with_detector(baseline_file=str(Path(args.baseline).resolve()))
     if args.speed_rpm is not None:
@@ -334,9 +326,8 @@ def _writable_dir(out: Path) -> bool:
 def _cmd_baseline(args: argparse.Namespace) -> int:
     from gerotor_ros.bag.replay import replay_bag
     from gerotor_ros.core.monitoring.baseline import BaselineLearner
-    from gerotor_ros.specs import MonitoringParams
 
-    params = MonitoringParams.from_files(args.params_file or [])
+    params = monitoring_params(args.params_file or [])
     channel = params.detector['channel']
     learner = BaselineLearner(channel, args.bin_rpm)
     out = Path(args.out)
@@ -396,7 +387,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog='gerotor', description=__doc__)
     sub = parser.add_subparsers(dest='command', required=True)
     params = sub.add_parser('params', help='show or check the parameters of a node')
-    params.add_argument('node', choices=sorted(NODE_MODULES))
+    params.add_argument('node', choices=NODE_NAMES)
     params.add_argument('--check', metavar='YAML', help='validate a --params-file for the node')
     params.set_defaults(func=_cmd_params)
 

@@ -1,4 +1,4 @@
-"""The fixed topics of the contract (../shared/DESIGN.md) and their message types."""
+"""The fixed topics of the contract (docs/contract.md) and their message types."""
 
 FRAMES_TOPIC = '/gerotor/daq/frames'
 INFO_TOPIC = '/gerotor/daq/info'

@@ -13,10 +13,10 @@ import time
 
 def warm_up_rig() -> float:
     """Simulate a few blocks of the rig (compiles the model's kernels); return the seconds."""
-    from gerotor_ros.core.model import SpeedProfile
-    from gerotor_ros.core.model_params import ModelParams
-    from gerotor_ros.core.rig import SimulatedRig
-    from gerotor_ros.core.sensors import SensorParams
+    from gerotor_ros.core.model.params import ModelParams
+    from gerotor_ros.core.model.profile import SpeedProfile
+    from gerotor_ros.core.rig.sensors import SensorParams
+    from gerotor_ros.core.rig.simulated import SimulatedRig
 
     start = time.perf_counter()
     rig = SimulatedRig(

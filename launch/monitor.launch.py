@@ -14,11 +14,13 @@ from launch.conditions import IfCondition, UnlessCondition
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
+from gerotor_ros.executables import MONITOR_NODES
+
 
 def generate_launch_description() -> LaunchDescription:
     """Return the monitoring nodes, each with its ``config/<node>.yaml``."""
     config = os.path.join(get_package_share_directory('gerotor_ros'), 'config')
-    nodes = ['band_rms', 'tsa', 'detector']
+    nodes = MONITOR_NODES
     composed = LaunchConfiguration('composed')
     separate = [
         Node(

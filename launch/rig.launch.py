@@ -11,6 +11,8 @@ from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, OpaqueFunction
 from launch_ros.actions import Node
 
+from gerotor_ros.executables import MONITOR_NODES
+
 
 def _nodes(context):
     config = os.path.join(get_package_share_directory('gerotor_ros'), 'config')
@@ -25,7 +27,7 @@ def _nodes(context):
             parameters=[os.path.join(config, f'{name}.yaml'), scenario_file],
             output='screen',
         )
-        for name in ('sim_rig', 'band_rms', 'tsa', 'detector')
+        for name in ('sim_rig', *MONITOR_NODES)
     ]
 
 

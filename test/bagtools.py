@@ -163,7 +163,7 @@ def write_stream_bag(
 def write_rig_bag(
     rig, seconds: float, path: Path, settle_s: float = 0.0, encoder_rate_hz: float = 0.0
 ) -> Path:
-    """Record ``seconds`` of a :class:`~gerotor_ros.core.rig.SimulatedRig` into a contract bag.
+    """Record ``seconds`` of a :class:`~gerotor_ros.core.rig.simulated.SimulatedRig` into a contract bag.
 
     The first ``settle_s`` are simulated and dropped; with ``encoder_rate_hz`` the encoder's
     readings (the rig's quantised input-shaft angle) are logged too.

@@ -18,8 +18,8 @@ from conftest import BIN
 
 from gerotor_ros.bag.replay import replay_bag
 from gerotor_ros.bag.store import deserialize, read_messages, typestore
-from gerotor_ros.bringup import level_name
-from gerotor_ros.specs import MonitoringParams
+from gerotor_ros.core.monitoring.alarms import level_name
+from gerotor_ros.core.monitoring.config import MonitoringParams
 
 SCENARIOS = {
     # scenario: simulated seconds (long enough for the alerts the scenario raises)

@@ -150,9 +150,9 @@ def _rig_pipelines(scenario: str, seconds: float):
 
     from gerotor_ros.core.monitoring.pipeline import MonitoringPipeline
     from gerotor_ros.core.params import load_params_file
-    from gerotor_ros.core.rig import build_rig
+    from gerotor_ros.core.rig.config import SIM_RIG_SPECS as SPECS
+    from gerotor_ros.core.rig.simulated import build_rig
     from gerotor_ros.paths import config_dir, scenario_file
-    from gerotor_ros.specs import SIM_RIG_SPECS as SPECS
 
     values = load_params_file(config_dir() / 'sim_rig.yaml', 'sim_rig')
     values.update(load_params_file(scenario_file(scenario), 'sim_rig'))

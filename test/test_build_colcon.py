@@ -83,7 +83,7 @@ def test_colcon_build_installs_a_runnable_node(tmp_path, ros_env, ros_client):
     lib = install / 'lib' / 'gerotor_ros'
     beside = subprocess.run(
         [sys.executable, '-c', f'import sys; sys.argv = [{str(lib / "gerotor")!r}]; '
-         'from gerotor_ros.bringup import node_executable; print(node_executable("tsa"))'],
+         'from gerotor_ros.ros.bringup import node_executable; print(node_executable("tsa"))'],
         capture_output=True, text=True, env=env, cwd=tmp_path,
     )  # fmt: skip
     assert beside.stdout.strip() == str(lib / 'tsa'), beside.stderr

@@ -8,10 +8,10 @@ import subprocess
 import pytest
 from conftest import BIN
 
-from gerotor_ros.core.analysis import Protocol, analyse_operating_point
-from gerotor_ros.core.critical import critical_fluctuation_factors
 from gerotor_ros.core.errors import ParameterError
-from gerotor_ros.core.model_params import ModelParams
+from gerotor_ros.core.model.analysis import Protocol, analyse_operating_point
+from gerotor_ros.core.model.critical import critical_fluctuation_factors
+from gerotor_ros.core.model.params import ModelParams
 
 # No gear error and constant mesh stiffness: only the drag torque loads the meshes.
 SMOOTH = dict(ste_scale=0.0, stiffness_harmonics=0)

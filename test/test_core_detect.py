@@ -7,8 +7,14 @@ import math
 import numpy as np
 import pytest
 
-from gerotor_ros.core.detect import AlarmRule, Level, RuleConfig, SensorCheck, block_sensor_stats
 from gerotor_ros.core.errors import ParameterError
+from gerotor_ros.core.monitoring.alarms import (
+    AlarmRule,
+    Level,
+    RuleConfig,
+    SensorCheck,
+    block_sensor_stats,
+)
 
 
 def _rule(**kw):

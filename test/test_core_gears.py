@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from gerotor_ros.core.errors import ParameterError
-from gerotor_ros.core.gears import (
+from gerotor_ros.core.model.gears import (
     Gear,
     Material,
     fourier_series,

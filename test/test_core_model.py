@@ -6,16 +6,13 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from gerotor_ros.core.analysis import Protocol, analyse_operating_point
 from gerotor_ros.core.errors import ParameterError
-from gerotor_ros.core.model import (
-    Simulator,
-    SpeedProfile,
-    _rhs_array,
-    build_gear_train,
-    reference_solution,
-)
-from gerotor_ros.core.model_params import ModelParams
+from gerotor_ros.core.model.analysis import Protocol, analyse_operating_point
+from gerotor_ros.core.model.kernel import rhs_array
+from gerotor_ros.core.model.params import ModelParams
+from gerotor_ros.core.model.profile import SpeedProfile
+from gerotor_ros.core.model.simulator import Simulator, reference_solution
+from gerotor_ros.core.model.train import build_gear_train
 from gerotor_ros.core.signal.spectra import harmonic_amplitudes
 
 FS = 51200.0
@@ -71,8 +68,7 @@ def test_natural_frequencies_match_the_eigen_solution_and_the_reference_values(c
         up[i] += h
         dn[i] -= h
         jac[:, i] = (
-            _rhs_array(0.0, up, sim.packed, sim.tables)
-            - _rhs_array(0.0, dn, sim.packed, sim.tables)
+            rhs_array(0.0, up, sim.packed, sim.tables) - rhs_array(0.0, dn, sim.packed, sim.tables)
         ) / (2 * h)
     lam = np.linalg.eigvals(jac)
     freqs = np.sort(np.abs(lam.imag[lam.imag > 1.0])) / (2 * np.pi)

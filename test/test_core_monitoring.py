@@ -5,8 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from gerotor_ros.core.detect import Level
-from gerotor_ros.core.monitoring.processors import AlarmProcessor, BandProcessor
+from gerotor_ros.core.monitoring.alarm_processor import AlarmProcessor
+from gerotor_ros.core.monitoring.alarms import Level
+from gerotor_ros.core.monitoring.band_processor import BandProcessor
 from gerotor_ros.core.monitoring.sequencer import (
     Block,
     BlockSequencer,
@@ -16,7 +17,7 @@ from gerotor_ros.core.monitoring.sequencer import (
 )
 from gerotor_ros.core.signal.bands import band_levels
 from gerotor_ros.core.stream import ChannelInfo, StreamInfo
-from gerotor_ros.specs import MonitoringParams, node_params
+from gerotor_ros.specs import monitoring_params, node_params
 
 FS = 51200.0
 T0 = 1_700_000_000 * 10**9
@@ -197,18 +198,18 @@ def test_monitoring_params_read_the_nodes_sections_of_several_files_later_files_
     )
     second = tmp_path / 'override.yaml'
     second.write_text('/**/tsa:\n  ros__parameters:\n    channels: [accel_x]\n')
-    params = MonitoringParams.from_files([first, second])
+    params = monitoring_params([first, second])
     assert params.tsa['channels'] == ['accel_x'] and params.tsa['teeth'] == [23, 40, 30]
     assert params.detector['cavitation.alert'] == 2.0
     assert params.band_rms == node_params('band_rms')
     bad = tmp_path / 'bad.yaml'
     bad.write_text('/**/tsa:\n  ros__parameters:\n    frame_s: -1.0\n')
     with pytest.raises(ValueError, match="'frame_s'"):
-        MonitoringParams.from_files([bad])
+        monitoring_params([bad])
 
 
 def test_a_baseline_file_holds_the_healthy_statistics_and_rules_judge_ratios_to_it(tmp_path):
-    from gerotor_ros.core.detect import AlarmRule, RuleConfig
+    from gerotor_ros.core.monitoring.alarms import AlarmRule, RuleConfig
     from gerotor_ros.core.monitoring.baseline import BaselineLearner, load_baseline
 
     rng = np.random.default_rng(4)

@@ -12,7 +12,7 @@ import gerotor_ros.bag as bag
 import gerotor_ros.core as core
 names = [m.name for m in pkgutil.walk_packages(core.__path__, 'gerotor_ros.core.')]
 names += [m.name for m in pkgutil.walk_packages(bag.__path__, 'gerotor_ros.bag.')]
-names += ['gerotor_ros.specs', 'gerotor_ros.topics', 'gerotor_ros.paths', 'gerotor_ros.study']
+names += ['gerotor_ros.specs', 'gerotor_ros.topics', 'gerotor_ros.paths', 'gerotor_ros.study.sweeps']
 for name in names:
     importlib.import_module(name)
 ros = sorted(m for m in sys.modules

@@ -7,9 +7,10 @@ from pathlib import Path
 import pytest
 import yaml
 
-from gerotor_ros.cli import NODE_MODULES, node_specs
 from gerotor_ros.core.errors import ParameterError
 from gerotor_ros.core.params import ParamSet, ParamSpec, flatten_params, load_params_file
+from gerotor_ros.executables import NODE_NAMES as NODE_MODULES
+from gerotor_ros.specs import node_specs
 
 CONFIG = Path(__file__).resolve().parents[1] / 'config'
 
@@ -98,21 +99,29 @@ def test_every_yaml_in_config_names_known_nodes_and_validates():
             node_specs(node).validate(load_params_file(path, node))
 
 
-def _readme_table(section: str) -> list[str]:
-    """Return the rows of the first parameter table under README heading ``### section``."""
-    lines = (CONFIG.parent / 'README.md').read_text().splitlines()
+NODES_DOC = CONFIG.parent / 'docs' / 'nodes.md'
+"""Where the node reference with the parameter tables lives."""
+
+
+def _doc_table(section: str) -> list[str]:
+    """Return the rows of the first parameter table under ``### section`` of docs/nodes.md."""
+    lines = NODES_DOC.read_text().splitlines()
     start = next(i for i, line in enumerate(lines) if line.split(' (')[0] == f'### {section}')
     first = next(i for i in range(start, len(lines)) if lines[i].startswith('| parameter |'))
-    end = next(i for i in range(first, len(lines)) if not lines[i].startswith('|'))
+    end = next((i for i in range(first, len(lines)) if not lines[i].startswith('|')), len(lines))
     return lines[first:end]
 
 
 @pytest.mark.parametrize('node', sorted(NODE_MODULES))
-def test_the_readme_parameter_tables_are_the_specs(node):
+def test_the_documented_parameter_tables_are_the_specs(node):
+    # Exact text: `gerotor params NODE` prints the table (sim_rig's model.* rows are
+    # documented with the model in docs/model.md).
     rows = [
         r for r in node_specs(node).markdown_table().splitlines() if not r.startswith('| `model.')
     ]
-    assert _readme_table(node) == rows, f'README ### {node}: regenerate from the spec'
+    assert _doc_table(node) == rows, (
+        f'docs/nodes.md ### {node}: paste the output of `gerotor params {node}`'
+    )
 
 
 def test_the_diagnostic_aggregator_analyzers_cover_every_status_the_nodes_publish():

@@ -7,10 +7,10 @@ import pytest
 from scipy import signal as sps
 
 from gerotor_ros.core.errors import ParameterError
-from gerotor_ros.core.model import SpeedProfile
-from gerotor_ros.core.model_params import ModelParams
-from gerotor_ros.core.rig import SimulatedRig
-from gerotor_ros.core.sensors import FirDecimator, SensorParams, _housing_sos, _mode_sos
+from gerotor_ros.core.model.params import ModelParams
+from gerotor_ros.core.model.profile import SpeedProfile
+from gerotor_ros.core.rig.sensors import FirDecimator, SensorParams, _housing_sos, _mode_sos
+from gerotor_ros.core.rig.simulated import SimulatedRig
 from gerotor_ros.core.signal.bands import Band, band_levels
 
 FS = 51200.0

@@ -10,7 +10,8 @@ from scipy import signal as sps
 from scipy import stats
 
 from gerotor_ros.core.errors import SignalError
-from gerotor_ros.core.monitor import AngleSource, ChannelMonitor, MonitorConfig
+from gerotor_ros.core.monitoring.chain import AngleSource, ChannelMonitor
+from gerotor_ros.core.monitoring.config import MonitorConfig
 from gerotor_ros.core.signal import indicators as ind
 from gerotor_ros.core.signal.order import (
     AngleClock,

@@ -16,20 +16,16 @@ import pytest
 from bagtools import synthetic_stream, write_bag, write_rig_bag
 from conftest import BIN
 
-from gerotor_ros.core.critical import critical_fluctuation_factors
-from gerotor_ros.core.diagnosis import (
-    MODEL_UNKNOWNS,
-    DiagnosisError,
-    FeatureRecorder,
-    Orders,
-    diagnose,
-    grid_setup,
-)
-from gerotor_ros.core.model_params import ModelParams
-from gerotor_ros.core.rig import build_rig
+from gerotor_ros.core.diagnosis.features import FeatureRecorder, Orders
+from gerotor_ros.core.diagnosis.grid import MODEL_UNKNOWNS, grid_setup
+from gerotor_ros.core.diagnosis.verdict import diagnose
+from gerotor_ros.core.errors import DiagnosisError
+from gerotor_ros.core.model.critical import critical_fluctuation_factors
+from gerotor_ros.core.model.params import ModelParams
+from gerotor_ros.core.rig.config import SIM_RIG_SPECS
+from gerotor_ros.core.rig.simulated import build_rig
 from gerotor_ros.core.stream import ChannelInfo, StreamInfo
-from gerotor_ros.rig_runs import diagnosis_recording
-from gerotor_ros.specs import SIM_RIG_SPECS
+from gerotor_ros.study.rig_runs import diagnosis_recording
 
 pytestmark = pytest.mark.xdist_group('diagnosis')  # one worker: the model grids are shared
 

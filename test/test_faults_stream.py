@@ -83,8 +83,8 @@ def _two_channel_stream(seconds: float = 6.0, rpm: float = 1500.0):
 
 
 def _run(info, blocks):
+    from gerotor_ros.core.monitoring.config import MonitoringParams
     from gerotor_ros.core.monitoring.pipeline import MonitoringPipeline
-    from gerotor_ros.specs import MonitoringParams
 
     params = MonitoringParams().with_tsa(channels=['accel_x', 'accel_y'])
     pipe = MonitoringPipeline(params, keep_frames=True)

@@ -22,10 +22,10 @@ from distributed import Client
 
 from gerotor_ros.bag.errors import BagError
 from gerotor_ros.bag.replay import replay_bag
+from gerotor_ros.core.monitoring.config import MonitoringParams
 from gerotor_ros.fleet.bags import find_bags, fingerprint, identify
 from gerotor_ros.fleet.page import pump_drift
 from gerotor_ros.fleet.table import COLUMNS, window_rows
-from gerotor_ros.specs import MonitoringParams
 
 WINDOW_S = 2.0
 
@@ -324,11 +324,11 @@ def test_the_recorders_pump_and_rig_reach_the_fleet_through_the_bag_metadata(tmp
     assert identify(tmp_path / 'bag', '', {}) == {'pump_id': 'GP-0042', 'rig_id': 'R3'}
 
 
-def test_the_readme_documents_the_table_as_it_is_written():
+def test_the_docs_document_the_table_as_it_is_written():
     from gerotor_ros.fleet.table import markdown_schema
 
-    readme = (Path(__file__).resolve().parents[1] / 'README.md').read_text()
-    assert markdown_schema() in readme
+    doc = (Path(__file__).resolve().parents[1] / 'docs' / 'fleet.md').read_text()
+    assert markdown_schema() in doc, 'docs/fleet.md: paste markdown_schema() as the column table'
 
 
 def test_fleet_input_errors_are_one_line_with_exit_code_2(tmp_path):

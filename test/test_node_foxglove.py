@@ -159,8 +159,8 @@ def _check(got: dict[str, dict], node) -> None:
 def test_the_shipped_layouts_are_generated_and_name_topics_that_exist(tmp_path):
     import xml.dom.minidom
 
-    from gerotor_ros.live_layouts import LAYOUTS, write
     from gerotor_ros.paths import config_dir
+    from gerotor_ros.ros.live_layouts import LAYOUTS, write
 
     for written in write(tmp_path):
         shipped = config_dir() / written.relative_to(tmp_path)

@@ -18,8 +18,8 @@ class Watcher:
         from diagnostic_msgs.msg import DiagnosticArray
         from sensor_msgs.msg import JointState, PointCloud2
 
+        from gerotor_ros.core.stream import stamp_to_ns
         from gerotor_ros.ros import qos
-        from gerotor_ros.ros.frames import stamp_to_ns
 
         self.alerts: list = []
         self.diagnostics: list = []
@@ -57,7 +57,7 @@ class Watcher:
 
     def changes(self, name: str) -> list[tuple[str, float]]:
         """Return (level, data time relative to the first frame) of the alerts of ``name``."""
-        from gerotor_ros.bringup import level_name
+        from gerotor_ros.core.monitoring.alarms import level_name
 
         out = []
         for s in self.alerts:
@@ -73,7 +73,7 @@ class Watcher:
         return out
 
     def latest(self, name: str) -> str | None:
-        from gerotor_ros.bringup import level_name
+        from gerotor_ros.core.monitoring.alarms import level_name
 
         levels = [level_name(s.level) for s in self.diagnostics if s.name == name]
         return levels[-1] if levels else None

@@ -27,7 +27,8 @@ def _subscribe(client, frames, infos, encoder, truth):
 
 
 def test_frames_arrive_contiguous_with_the_described_channels(launch, ros_client):
-    from gerotor_ros.ros.frames import frames_array, stamp_to_ns
+    from gerotor_ros.core.stream import stamp_to_ns
+    from gerotor_ros.ros.frames import frames_array
 
     frames, infos, encoder, truth = [], [], [], []
     _subscribe(ros_client, frames, infos, encoder, truth)

@@ -6,6 +6,8 @@ import inspect
 import json
 import math
 import os
+import sys
+import types
 
 import numpy as np
 import pytest
@@ -61,11 +63,176 @@ CASES = {
 }
 
 
+def _write_mat(path, data):
+    from scipy import io as sio
+
+    sio.savemat(path, {'vib': data[:, 0] * 500.0, 'tach': data[:, 1] * 10.0, 'fs': FS})
+
+
+MAT_CASE = ['accel_x:m/s^2:vib', 'tach:V:tach']
+
+
+@pytest.mark.parametrize('kind', [*sorted(CASES), 'mat'])
+def test_every_file_reader_implements_the_source_protocol_and_restarts(kind, tmp_path):
+    from gerotor_ros.sources import FileSource, Source, open_file, parse_channel_map
+
+    data = _signal(0.1)
+    path = tmp_path / f'rec.{kind}'
+    if kind == 'mat':
+        _write_mat(path, data)
+    else:
+        _write(kind, path, data)
+    chans = parse_channel_map(MAT_CASE if kind == 'mat' else CASES[kind])
+    expected = np.column_stack([data[:, 0] * 500.0, data[:, 1] * 10.0])
+    with open_file(path, chans, 1000) as source:
+        assert isinstance(source, Source) and isinstance(source, FileSource)
+        assert source.info.sample_rate_hz == pytest.approx(FS)
+        assert source.info.block_size == 1000 and source.info.source == 'file'
+        assert source.info.channel_names == ['accel_x', 'tach']
+        for _ in range(2):  # a second pass (loop) starts again from the first sample
+            blocks = list(source.blocks())
+            assert [b.shape for b in blocks[:-1]] == [(1000, 2)] * (len(blocks) - 1)
+            assert np.allclose(np.vstack(blocks), expected, rtol=1e-6, atol=1e-4)
+    source.close()  # closing twice does nothing
+
+
+def test_file_errors_are_one_line_source_errors(tmp_path):
+    from gerotor_ros.sources import SourceError, open_file, parse_channel_map
+
+    chans = parse_channel_map(['accel_x:m/s^2:0'])
+    with pytest.raises(SourceError, match='no recording at'):
+        open_file(tmp_path / 'none.wav', chans, 1024)
+    (tmp_path / 'rec.xyz').write_text('1\n')
+    with pytest.raises(SourceError, match="unknown recording type '.xyz'"):
+        open_file(tmp_path / 'rec.xyz', chans, 1024)
+    (tmp_path / 'rec.csv').write_text('1,2\n3,x\n')
+    second = parse_channel_map(['accel_x:m/s^2:1'])  # the column with the 'x'
+    source = open_file(tmp_path / 'rec.csv', second, 1024, sample_rate_hz=FS)
+    with pytest.raises(SourceError, match='line 2 is not numeric'):
+        list(source.blocks())
+
+
+def _has_protocol_members(cls):
+    # Without hardware there is no instance for isinstance(): check the class instead.
+    methods = ['start', 'blocks', 'close', '__enter__', '__exit__']
+    declared = [k for k in cls.__mro__ if 'info' in vars(k).get('__annotations__', {})]
+    return all(callable(getattr(cls, m, None)) for m in methods) and bool(declared)
+
+
+def test_the_hardware_back_ends_implement_the_protocol_and_name_the_missing_driver():
+    from gerotor_ros.sources import NidaqmxSource, SoundCardSource, SourceError, parse_channel_map
+
+    assert _has_protocol_members(NidaqmxSource) and _has_protocol_members(SoundCardSource)
+    with pytest.raises(SourceError, match='NI-DAQmx driver not found: install it from ni.com'):
+        NidaqmxSource(parse_channel_map(['tach:V:Dev1/ai0']), FS, 1024)
+    with pytest.raises(SourceError, match='PortAudio'):
+        SoundCardSource(parse_channel_map(['mic:Pa:0']), FS, 1024)
+
+
+def test_without_the_libraries_the_hardware_back_ends_say_what_to_install(monkeypatch):
+    from gerotor_ros.sources import NidaqmxSource, SoundCardSource, SourceError, parse_channel_map
+
+    monkeypatch.setitem(sys.modules, 'nidaqmx', None)  # None in sys.modules: ImportError
+    monkeypatch.setitem(sys.modules, 'sounddevice', None)
+    with pytest.raises(SourceError, match='pip install nidaqmx'):
+        NidaqmxSource(parse_channel_map(['tach:V:Dev1/ai0']), FS, 1024)
+    with pytest.raises(SourceError, match='pip install sounddevice'):
+        SoundCardSource(parse_channel_map(['mic:Pa:0']), FS, 1024)
+
+
+class _FakeChannels:
+    def __init__(self):
+        self.added = []
+
+    def __getattr__(self, method):
+        return lambda physical, **kwargs: self.added.append((method, physical))
+
+
+class _FakeTask:
+    def __init__(self):
+        self.ai_channels = _FakeChannels()
+        self.timing = types.SimpleNamespace(cfg_samp_clk_timing=lambda fs, **kw: None)
+        self.in_stream = None
+        self.started = self.closed = False
+
+    def start(self):
+        self.started = True
+
+    def close(self):
+        self.closed = True
+
+
+class _FakeReader:
+    def __init__(self, stream):
+        pass
+
+    def read_many_sample(self, buffer, number_of_samples_per_channel, timeout):
+        buffer[:] = np.arange(buffer.shape[0])[:, None] + 1.0  # channel k reads k + 1
+
+
+def test_an_nidaqmx_source_streams_calibrated_blocks_until_closed(monkeypatch):
+    import nidaqmx
+    import nidaqmx.stream_readers
+
+    from gerotor_ros.sources import NidaqmxSource, Source, parse_channel_map
+
+    monkeypatch.setattr(nidaqmx, 'Task', _FakeTask)
+    monkeypatch.setattr(nidaqmx.stream_readers, 'AnalogMultiChannelReader', _FakeReader)
+    chans = parse_channel_map(['accel_x:m/s^2:Dev1/ai0:2:10.2', 'tach:V:Dev1/ai1:3'])
+    source = NidaqmxSource(chans, FS, 256)
+    assert isinstance(source, Source) and source.info.source == 'nidaqmx'
+    assert [m for m, _ in source.task.ai_channels.added] == [
+        'add_ai_accel_chan',
+        'add_ai_voltage_chan',
+    ]
+    assert not source.task.started  # the clock runs from start()
+    with source:
+        assert source.task.started
+        blocks = source.blocks()
+        block = next(blocks)
+        assert block.shape == (256, 2) and np.all(block == np.array([2.0, 6.0]))
+    assert source.task.closed and next(blocks, None) is None
+
+
+def test_a_sound_card_source_streams_calibrated_blocks_until_closed(monkeypatch):
+    from gerotor_ros.sources import SoundCardSource, Source, SourceError, parse_channel_map
+
+    class Stream:
+        def __init__(self, samplerate, blocksize, channels, dtype, device):
+            self.width, self.started, self.closed = channels, False, False
+
+        def start(self):
+            self.started = True
+
+        def read(self, n):
+            return np.tile(np.arange(self.width, dtype=np.float32) / 10, (n, 1)), False
+
+        def close(self):
+            self.closed = True
+
+    fake = types.SimpleNamespace(
+        query_devices=lambda: [{'max_input_channels': 2}], InputStream=Stream
+    )
+    monkeypatch.setitem(sys.modules, 'sounddevice', fake)
+    with pytest.raises(SourceError, match='column 64 does not exist'):
+        SoundCardSource(parse_channel_map(['mic:Pa:64']), FS, 128)
+    source = SoundCardSource(parse_channel_map(['mic:Pa:1:100', 'tach:V:0']), FS, 128)
+    assert isinstance(source, Source) and source.info.source == 'sounddevice'
+    with source:
+        block = next(source.blocks())
+    assert block.shape == (128, 2) and np.allclose(block, [10.0, 0.0])
+    assert source.stream.closed
+    fake.query_devices = list
+    with pytest.raises(SourceError, match='no sound card input device found'):
+        SoundCardSource(parse_channel_map(['mic:Pa:0']), FS, 128)
+
+
 @pytest.mark.parametrize('kind', sorted(CASES))
 def test_file_back_ends_publish_the_file_samples_with_contiguous_stamps(
     kind, launch, ros_client, tmp_path
 ):
-    from gerotor_ros.ros.frames import frames_array, stamp_to_ns
+    from gerotor_ros.core.stream import stamp_to_ns
+    from gerotor_ros.ros.frames import frames_array
 
     data = _signal(1.0)
     path = tmp_path / f'rec.{kind}'
@@ -136,7 +303,7 @@ def test_a_missing_device_library_or_file_stops_the_node_with_a_clear_message(
 def test_the_nidaqmx_channel_plan_fits_the_library_api():
     from nidaqmx.task.collections._ai_channel_collection import AIChannelCollection
 
-    from gerotor_ros.core.sources import SourceError, nidaqmx_plan, parse_channel_map
+    from gerotor_ros.sources import SourceError, nidaqmx_plan, parse_channel_map
 
     chans = parse_channel_map(
         ['accel_x:m/s^2:Dev1/ai0:1:10.2', 'mic:Pa:Dev1/ai1:1:50', 'tach:V:Dev1/ai2']
@@ -163,7 +330,7 @@ def test_the_nidaqmx_encoder_plan_fits_the_library_api(launch):
     from nidaqmx.task._timing import Timing
     from nidaqmx.task.collections._ci_channel_collection import CIChannelCollection
 
-    from gerotor_ros.core.sources import nidaqmx_encoder_plan
+    from gerotor_ros.sources import nidaqmx_encoder_plan
 
     plan = nidaqmx_encoder_plan('Dev1/ctr0', 1024, 1000.0, '/Dev1/ai/SampleClock')
     inspect.signature(CIChannelCollection.add_ci_ang_encoder_chan).bind(None, **plan['channel'])
@@ -176,8 +343,9 @@ def test_encoder_from_the_tach_channel_gives_angle_and_speed(launch, ros_client)
     from sensor_msgs.msg import JointState, PointCloud2
     from std_msgs.msg import String
 
+    from gerotor_ros.core.stream import stamp_to_ns
     from gerotor_ros.ros import qos
-    from gerotor_ros.ros.frames import frames_message, stamp_to_ns
+    from gerotor_ros.ros.frames import frames_message
 
     node = launch('encoder', '-p', 'source:=tach')
     readings = []

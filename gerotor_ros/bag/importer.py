@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from contextlib import ExitStack
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -19,7 +20,8 @@ import numpy as np
 
 from gerotor_ros.bag.errors import BagError
 from gerotor_ros.bag.store import BagWriter, typestore
-from gerotor_ros.core.sources import FileSource, SourceError, parse_channel_map, stream_info
+from gerotor_ros.core.stream import StreamInfo
+from gerotor_ros.sources import Source, SourceError, open_file, parse_channel_map
 from gerotor_ros.topics import ENCODER_TOPIC, FRAMES_TOPIC, INFO_TOPIC
 
 ENCODER_PERIOD_S = 0.01
@@ -88,16 +90,39 @@ def import_recording(
         raise BagError(f'block size must be at least 1, got {block_size}')
     if speed_rpm < 0 or not math.isfinite(speed_rpm):
         raise BagError(f'speed must be a positive number of rpm, got {speed_rpm}')
-    try:
-        channels = parse_channel_map(list(channel_map))
-        paths = [Path(path)] if isinstance(path, (str, Path)) else [Path(p) for p in path]
-        sources = [FileSource(p, channels, block_size, sample_rate_hz) for p in paths]
-    except SourceError as exc:
-        raise BagError(str(exc)) from None
-    source = sources[0]
-    rates = {s.fs for s in sources}
+    with ExitStack() as opened:  # every file opened is closed, whatever goes wrong
+        try:
+            channels = parse_channel_map(list(channel_map))
+            paths = [Path(path)] if isinstance(path, (str, Path)) else [Path(p) for p in path]
+            sources: list[Source] = [
+                opened.enter_context(open_file(p, channels, block_size, sample_rate_hz))
+                for p in paths
+            ]
+        except SourceError as exc:
+            raise BagError(str(exc)) from None
+        return _write_bag(
+            sources, out, paths, speed_rpm, speed_channel, teeth, rotor_lobes, storage
+        )
+
+
+def _write_bag(
+    sources: Sequence[Source],
+    out: Path,
+    paths: Sequence[Path],
+    speed_rpm: float,
+    speed_channel: str,
+    teeth: Sequence[int] | None,
+    rotor_lobes: int | None,
+    storage: str,
+) -> ImportSummary:
+    """Write the blocks of ``sources``, one after the other, as the bag at ``out``."""
+    first = sources[0].info
+    fs = first.sample_rate_hz
+    block_size = first.block_size
+    rates = {s.info.sample_rate_hz for s in sources}
     if len(rates) > 1:
         raise BagError(f'the files have different sample rates {sorted(rates)}: import them apart')
+    channels = first.channels
     names = [c.name for c in channels]
     if speed_channel and speed_channel not in names:
         raise BagError(f'speed channel {speed_channel!r} is not in the channel map {names}')
@@ -112,7 +137,7 @@ def import_recording(
     if rotor_lobes is not None:
         extra['rotor_lobes'] = int(rotor_lobes)
     kept = [channels[i] for i in data_columns]
-    info = stream_info(kept, source.fs, block_size, 'file', **extra)
+    info = StreamInfo(fs, block_size, tuple(kept), 'file', extra)
     store = typestore()
     if out.exists():
         raise BagError(f'{out} exists already; choose another output')
@@ -147,7 +172,7 @@ def import_recording(
         for raw in (block for s in sources for block in s.blocks()):
             block = np.ascontiguousarray(raw[:, data_columns], dtype='<f4')
             n = block.shape[0]
-            ns = START_NS + round(index * 1e9 / source.fs)
+            ns = START_NS + round(index * 1e9 / fs)
             msg = pc2(
                 header=header_t(stamp=stamp(ns), frame_id='file'), height=1, width=n,
                 fields=fields, is_bigendian=False, point_step=4 * len(kept),
@@ -156,12 +181,12 @@ def import_recording(
             writer.write(FRAMES_TOPIC, ns, store.serialize_cdr(msg, pc2.__msgtype__))
             if known_speed:
                 rpm = raw[:, speed_col] if speed_col is not None else np.full(n, speed_rpm)
-                t = (index + np.arange(n)) / source.fs
+                t = (index + np.arange(n)) / fs
                 # The angle integrates the speed sample by sample; readings every 10 ms.
-                steps = 2 * np.pi * rpm / 60 / source.fs
+                steps = 2 * np.pi * rpm / 60 / fs
                 theta = angle + np.concatenate([[0.0], np.cumsum(steps[:-1])])  # at t[k]
                 while next_reading <= t[-1]:
-                    k = min(int(round((next_reading - t[0]) * source.fs)), n - 1)
+                    k = min(int(round((next_reading - t[0]) * fs)), n - 1)
                     rns = START_NS + round(t[k] * 1e9)
                     omega = 2 * np.pi * rpm[k] / 60
                     js = joint_t(
@@ -179,6 +204,4 @@ def import_recording(
         raise BagError(str(exc)) from None
     finally:
         writer.close()
-    return ImportSummary(
-        out, index / source.fs, blocks, [c.name for c in kept], source.fs, readings
-    )
+    return ImportSummary(out, index / fs, blocks, [c.name for c in kept], fs, readings)

@@ -6,13 +6,13 @@ from typing import Any
 
 import numpy as np
 
-from gerotor_ros.core.model import SpeedProfile
-from gerotor_ros.core.model_params import ModelParams
+from gerotor_ros.core.model.params import ModelParams
+from gerotor_ros.core.model.profile import SpeedProfile
+from gerotor_ros.core.monitoring.config import MonitoringParams
 from gerotor_ros.core.monitoring.pipeline import PipelineResult, run_stream
-from gerotor_ros.core.rig import SimulatedRig
-from gerotor_ros.core.sensors import DAQ_RATES_HZ, SensorParams
+from gerotor_ros.core.rig.sensors import DAQ_RATES_HZ, SensorParams
+from gerotor_ros.core.rig.simulated import SimulatedRig
 from gerotor_ros.core.stream import StreamInfo
-from gerotor_ros.specs import MonitoringParams
 
 CONSTANT_SPEED_SPREAD = 0.02
 """A profile whose 5-95 % speed spread is below this fraction of the median is constant."""

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
 
 from gerotor_ros.bag.errors import BagError
 from gerotor_ros.bag.store import (
@@ -25,15 +24,15 @@ from gerotor_ros.bag.store import (
     topic_types,
     typestore,
 )
-from gerotor_ros.core.diagnosis import FeatureRecorder
+from gerotor_ros.core.diagnosis.features import FeatureRecorder
 from gerotor_ros.core.errors import SignalError
+from gerotor_ros.core.monitoring.config import MonitoringParams
 from gerotor_ros.core.monitoring.pipeline import (
     MonitoringPipeline,
     PipelineResult,
     analysed_channels,
 )
-from gerotor_ros.core.stream import StreamInfo
-from gerotor_ros.specs import MonitoringParams
+from gerotor_ros.core.stream import StreamInfo, stamp_to_ns
 from gerotor_ros.topics import ENCODER_TOPIC, FRAMES_TOPIC, INFO_TOPIC
 
 ProgressCallback = Callable[[float, float], None]
@@ -41,10 +40,6 @@ ProgressCallback = Callable[[float, float], None]
 
 PROGRESS_BLOCKS = 500
 """Blocks between two progress reports."""
-
-
-def _stamp_ns(header: Any) -> int:
-    return int(header.stamp.sec) * 1_000_000_000 + int(header.stamp.nanosec)
 
 
 class BagDispatcher:
@@ -107,7 +102,8 @@ class BagDispatcher:
             return
         names = list(js.name)
         if 'input_shaft' in names and len(js.position) > names.index('input_shaft'):
-            stamp, theta = _stamp_ns(js.header), float(js.position[names.index('input_shaft')])
+            stamp = stamp_to_ns(js.header.stamp)
+            theta = float(js.position[names.index('input_shaft')])
             self.pipe.add_encoder(stamp, theta)
             if self.recorder is not None:
                 self.recorder.add_encoder(stamp, theta)

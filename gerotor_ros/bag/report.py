@@ -15,13 +15,14 @@ import numpy as np
 from gerotor_ros.bag.model_compare import followed_profile, operating_point, simulate
 from gerotor_ros.bag.replay import ProgressCallback, replay_bag
 from gerotor_ros.bag.store import BagContents
-from gerotor_ros.core.diagnosis import DiagnosisError, FeatureRecorder
-from gerotor_ros.core.diagnosis import diagnose as diagnose_recording
-from gerotor_ros.core.errors import ParameterError
-from gerotor_ros.core.model_params import ModelParams
+from gerotor_ros.cache import grid_store
+from gerotor_ros.core.diagnosis.features import FeatureRecorder
+from gerotor_ros.core.diagnosis.verdict import diagnose as diagnose_recording
+from gerotor_ros.core.errors import DiagnosisError, ParameterError
+from gerotor_ros.core.model.params import ModelParams
+from gerotor_ros.core.monitoring.config import MonitoringParams
 from gerotor_ros.core.monitoring.pipeline import PipelineResult
 from gerotor_ros.core.signal.bands import amplitude_from_power
-from gerotor_ros.specs import MonitoringParams
 
 SCHEMA_VERSION = 1
 COMPARED = ('rms_overall', 'rms0', 'rms1', 'rms2', 'mesh_h1', 'mesh_h2', 'mesh_h3', 'dba')
@@ -466,7 +467,7 @@ def _diagnosis(
             model_params = ModelParams.from_mapping(
                 from_bag if isinstance(from_bag, dict) else None
             )
-        return diagnose_recording(recorder, model_params, jobs, note)
+        return diagnose_recording(recorder, model_params, jobs, note, grid_store())
     except (DiagnosisError, ParameterError) as exc:
         problems.append(f'diagnosis: {exc}')
         return {'error': str(exc)}

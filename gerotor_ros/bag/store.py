@@ -6,6 +6,14 @@ its ``metadata.yaml``, as rosbag2 writes it. A storage file that ``metadata.yaml
 list (its writer was killed, or metadata.yaml is damaged) is read up to its last complete
 record, with a warning. Bags of earlier versions, split into sibling directories (``bag``,
 ``bag_1``, ...), are read as one too.
+
+Why this module is long (~670 lines): the writer and the readers share the rules of the
+bag format (part names and numbers, the ``.writing`` scratch directory, the metadata
+merge, the raw CDR layout of ``daq/frames``); one module keeps those rules in one place.
+
+Why this module is long (~670 lines): the writer and the readers share the rules of the
+bag format (part names and numbers, the ``.writing`` scratch directory, the metadata
+merge, the raw CDR layout of ``daq/frames``); one module keeps those rules in one place.
 """
 
 from __future__ import annotations

@@ -11,3 +11,7 @@ class ParameterError(GerotorError, ValueError):
 
 class SignalError(GerotorError, ValueError):
     """Input samples cannot be processed (NaN, wrong rate, too short, ...)."""
+
+
+class DiagnosisError(GerotorError):
+    """The recording cannot be diagnosed; the message says what is missing."""

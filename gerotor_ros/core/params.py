@@ -42,7 +42,7 @@ class ParamSpec:
     unit : str
         Physical unit (``'Hz'``, ``'m'``, ``''`` for dimensionless or text).
     description : str
-        One sentence for ``ros2 param describe`` and the README tables.
+        One sentence for ``ros2 param describe`` and the tables of docs/nodes.md.
     min_value, max_value : float, optional
         Inclusive numeric range (for lists: of every element).
     choices : tuple of str, optional
@@ -62,7 +62,7 @@ class ParamSpec:
 
     @property
     def type_name(self) -> str:
-        """Return the type as written in the README (``float``, ``int[]``, ...)."""
+        """Return the type as written in the docs (``float``, ``int[]``, ...)."""
         if isinstance(self.default, list):
             return f'{_TYPES[self.element_type]}[]'
         return _TYPES[type(self.default)]
@@ -202,7 +202,7 @@ class ParamSet:
         return {k[len(start) :]: v for k, v in values.items() if k.startswith(start)}
 
     def markdown_table(self) -> str:
-        """Return the README table of the parameters (name, type, default, unit, range)."""
+        """Return the docs table of the parameters (name, type, default, unit, range)."""
         rows = [
             '| parameter | type | default | unit | range | description |',
             '|---|---|---|---|---|---|',

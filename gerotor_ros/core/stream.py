@@ -6,7 +6,7 @@ import json
 import math
 import re
 from dataclasses import asdict, dataclass, field
-from typing import Any
+from typing import Any, Protocol
 
 from gerotor_ros.core.errors import SignalError
 
@@ -31,6 +31,25 @@ def check_channel_name(name: str) -> None:
             f'channel name {name!r} is not valid: use letters, digits and underscores, '
             'starting with a letter (it becomes part of topic names)'
         )
+
+
+class Stamp(Protocol):
+    """A message time: ``builtin_interfaces/Time`` live, or the same read from a bag."""
+
+    @property
+    def sec(self) -> int: ...
+
+    @property
+    def nanosec(self) -> int: ...
+
+
+def stamp_to_ns(stamp: Stamp) -> int:
+    """Return a message stamp (``sec`` s + ``nanosec`` ns) as integer nanoseconds.
+
+    Only reads the two attributes: rclpy messages and the ones rosbags deserialises both
+    have them, and this module stays free of ROS.
+    """
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
 
 
 @dataclass(frozen=True)

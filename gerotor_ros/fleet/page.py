@@ -28,10 +28,10 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from gerotor_ros.specs import RULES
+from gerotor_ros.core.monitoring.config import RULES
 
 if TYPE_CHECKING:
-    from gerotor_ros.fleet.run import FleetSettings
+    from gerotor_ros.fleet.settings import FleetSettings
 
 LEVEL_FEATURES = ('rms_overall', 'rms1', 'rms2', 'dba')
 LEVEL_STEP_DB = 6.0

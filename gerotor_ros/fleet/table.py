@@ -4,7 +4,7 @@ A window's row summarises the frames that start in it, as the replay report summ
 whole bag (:class:`~gerotor_ros.core.monitoring.pipeline.ChannelSummary`): band levels as
 the root of the mean square, dBA as the energy mean, the other features as means, the
 detector's indicators also as their largest value. The columns are in :data:`COLUMNS`
-(README, "gerotor fleet"); ``<channel>.<level>`` columns follow for the other analysed
+(docs/fleet.md); ``<channel>.<level>`` columns follow for the other analysed
 channels and ``band_<lo>_<hi>`` for band_rms's extra bands.
 """
 
@@ -15,8 +15,9 @@ from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
+from gerotor_ros.core.monitoring.alarms import sensor_channel
+from gerotor_ros.core.monitoring.config import RULES, MonitoringParams
 from gerotor_ros.core.monitoring.pipeline import RMS_VALUES, ChannelSummary, PipelineResult
-from gerotor_ros.specs import RULES, MonitoringParams
 
 LEVELS = ('OK', 'WARN', 'ERROR')
 """Alarm levels of the ``<rule>_level`` columns, lowest first."""
@@ -163,7 +164,7 @@ def window_rows(
             row[f'{rule}_index_max'] = _largest(main, indicator)
             row[f'{rule}_level'] = _highest_level(result.alerts, f'gerotor/{rule}', t0, until)
         for a in result.alerts:
-            if a['name'].startswith('gerotor/sensor/') and a['level'] == 'ERROR':
+            if sensor_channel(a['name']) is not None and a['level'] == 'ERROR':
                 fault = fault or _active(a, t0, until)
         row['sensor_fault'] = fault
         row['alerts'] = len(raised)
@@ -230,7 +231,7 @@ def write_table(rows: Sequence[dict[str, Any]], out: Path) -> tuple[Path, Path]:
 
 
 def markdown_schema() -> str:
-    """Return the README's table of the fixed columns."""
+    """Return the table of the fixed columns documented in docs/fleet.md."""
     lines = ['| column | type | meaning |', '|---|---|---|']
     lines += [f'| `{name}` | {kind} | {text} |' for name, kind, text in COLUMNS]
     return '\n'.join(lines)

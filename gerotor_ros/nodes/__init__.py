@@ -8,32 +8,13 @@ shell's code for an interrupted program. :func:`gerotor_ros.ros.node.run_nodes` 
 Python's handler back before rclpy installs its own.
 """
 
-import os
 import signal
 import sys
 from pathlib import Path
-from types import FrameType
 
-EXECUTABLES = frozenset(
-    {
-        'band_rms',
-        'daq',
-        'detector',
-        'encoder',
-        'foxglove',
-        'monitors',
-        'player',
-        'recorder',
-        'sim_rig',
-        'tsa',
-    }
-)
-
-
-def interrupted_while_loading(signum: int, frame: FrameType | None) -> None:
-    """Exit at once: the SIGINT handler of a node executable until it runs."""
-    os._exit(128 + signum)
-
+# ROS-free: loads no rclpy (the handler must be in place before that starts loading).
+from gerotor_ros.executables import NAMES as EXECUTABLES
+from gerotor_ros.ros.runtime import interrupted_while_loading
 
 # Only in a node's own process (not when a test or a tool imports a node module).
 if Path(sys.argv[0]).stem in EXECUTABLES and signal.getsignal(signal.SIGINT) is (

@@ -9,17 +9,15 @@ from __future__ import annotations
 
 from typing import Any
 
-from sensor_msgs.msg import JointState
-
 from gerotor_ros.core.errors import SignalError
-from gerotor_ros.core.monitoring.processors import BandOutput, BandProcessor, band_list
+from gerotor_ros.core.monitoring.band_processor import BandOutput, BandProcessor, band_list
+from gerotor_ros.core.monitoring.config import BAND_RMS_SPECS
 from gerotor_ros.core.monitoring.sequencer import Block, Gap
 from gerotor_ros.core.stream import StreamInfo
 from gerotor_ros.ros import qos
-from gerotor_ros.ros.frames import ns_to_stamp
+from gerotor_ros.ros.messages import JointState, feature_vector
 from gerotor_ros.ros.node import GerotorNode, run_node
 from gerotor_ros.ros.stream_input import StreamInput
-from gerotor_ros.specs import BAND_RMS_SPECS
 
 SPECS = BAND_RMS_SPECS
 
@@ -68,12 +66,10 @@ class BandRmsNode(GerotorNode):
             self._publish(output)
 
     def _publish(self, output: BandOutput) -> None:
-        msg = JointState()
-        msg.header.stamp = ns_to_stamp(self.input.index_to_ns(output.start_index))
-        msg.header.frame_id = output.channel
-        msg.name = self.names[output.channel]
-        msg.position = list(output.values.values())
-        self.publishers_[output.channel].publish(msg)
+        channel = output.channel
+        stamp = self.input.index_to_ns(output.start_index)
+        msg = feature_vector(self.names[channel], output.values.values(), stamp, channel)
+        self.publishers_[channel].publish(msg)
         self.frames_published += 1
 
     def node_status(self) -> tuple[str, str, dict[str, Any]]:

@@ -10,26 +10,27 @@ from __future__ import annotations
 
 import threading
 import time
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from rclpy.clock import Clock, ClockType  # type: ignore[attr-defined]
-from sensor_msgs.msg import PointCloud2
-from std_msgs.msg import String
 
 from gerotor_ros.core.errors import ParameterError
-from gerotor_ros.core.sources import (
-    FileSource,
-    NidaqmxSource,
-    SoundCardSource,
-    SourceError,
-    parse_channel_map,
-)
 from gerotor_ros.ros import qos
 from gerotor_ros.ros.frames import frames_message, info_message
+from gerotor_ros.ros.messages import PointCloud2, String
 from gerotor_ros.ros.node import GerotorNode, NodeFinishedError, run_node
-from gerotor_ros.specs import DAQ_SPECS
+from gerotor_ros.sources import (
+    NidaqmxSource,
+    SoundCardSource,
+    Source,
+    SourceError,
+    open_file,
+    parse_channel_map,
+)
+from gerotor_ros.specs.sources import DAQ_SPECS
 
 SPECS = DAQ_SPECS
 
@@ -49,6 +50,8 @@ class DaqNode(GerotorNode):
         try:
             self.channels = parse_channel_map(p['channel_map'])
             self.source = self._open(p)
+            # Started here: a device that refuses to start stops the node at start-up.
+            self.source.start()
         except SourceError as exc:
             raise ParameterError(str(exc)) from None
         self.info = self.source.info
@@ -62,8 +65,8 @@ class DaqNode(GerotorNode):
         self.get_logger().info(
             f'{p["backend"]}: {self.names} at {self.fs:g} Hz, blocks of {p["block_size"]}'
         )
+        self._blocks: Iterator[np.ndarray] = self.source.blocks()
         if p['backend'] == 'file':
-            self._blocks = self.source.blocks()
             self._start: float | None = None
             self._wait_since: float | None = None
             period = max(p['block_size'] / self.fs / p['rate_factor'] / 4, 1e-3)
@@ -73,9 +76,9 @@ class DaqNode(GerotorNode):
             self._thread = threading.Thread(target=self._acquire, daemon=True)
             self._thread.start()
 
-    def _open(self, p: dict[str, Any]) -> Any:
+    def _open(self, p: dict[str, Any]) -> Source:
         if p['backend'] == 'file':
-            return FileSource(Path(p['file']), self.channels, p['block_size'], p['sample_rate_hz'])
+            return open_file(Path(p['file']), self.channels, p['block_size'], p['sample_rate_hz'])
         if not p['sample_rate_hz'] > 0:
             raise SourceError('hardware back ends need sample_rate_hz > 0')
         if p['backend'] == 'nidaqmx':
@@ -121,9 +124,13 @@ class DaqNode(GerotorNode):
         self.t0_ns = self.get_clock().now().nanoseconds
         while not self._stop.is_set():
             try:
-                self._publish(self.source.read())
+                self._publish(next(self._blocks))
+            except StopIteration:  # closed under us: the node is going
+                return
             except Exception as exc:  # a device that stops is reported, the node stays up
                 self.report_error(f'acquisition failed: {exc}', 'acquisition error')
+                # A generator that raised is finished: go on with a fresh one (live data).
+                self._blocks = self.source.blocks()
                 time.sleep(1.0)
 
     def destroy_node(self) -> None:
@@ -131,8 +138,8 @@ class DaqNode(GerotorNode):
         # A node whose construction failed (no device) is destroyed too: check what exists.
         if hasattr(self, '_stop'):
             self._stop.set()
-        if hasattr(self, 'source') and self.params['backend'] != 'file':
-            self.source.close()
+        if hasattr(self, 'source'):
+            self.source.close()  # a file reader may hold its file open (TDMS)
         super().destroy_node()
 
 

@@ -10,21 +10,24 @@ from __future__ import annotations
 
 from typing import Any
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.time import Time
-from sensor_msgs.msg import JointState
-from std_srvs.srv import Trigger
 
-from gerotor_ros.core.detect import Level, Transition
-from gerotor_ros.core.monitoring.processors import AlarmProcessor, SensorChange
+from gerotor_ros.core.monitoring.alarm_processor import AlarmProcessor, SensorChange
+from gerotor_ros.core.monitoring.alarms import Level, Transition, sensor_status_name
+from gerotor_ros.core.monitoring.config import DETECTOR_SPECS, RULES, RUN_TIME_RULE_KEYS
 from gerotor_ros.core.monitoring.sequencer import Block, Rejected
-from gerotor_ros.core.stream import StreamInfo
+from gerotor_ros.core.stream import StreamInfo, stamp_to_ns
 from gerotor_ros.ros import qos
-from gerotor_ros.ros.frames import stamp_to_ns
+from gerotor_ros.ros.messages import (
+    DiagnosticArray,
+    DiagnosticStatus,
+    JointState,
+    Trigger,
+    diagnostic_array,
+    feature_values,
+)
 from gerotor_ros.ros.node import GerotorNode, run_node
 from gerotor_ros.ros.stream_input import StreamInput
-from gerotor_ros.specs import DETECTOR_SPECS, RULES
-from gerotor_ros.specs.monitoring import RUN_TIME_RULE_KEYS
 
 SPECS = DETECTOR_SPECS
 
@@ -96,8 +99,7 @@ class DetectorNode(GerotorNode):
 
     def _on_features(self, msg: JointState) -> None:
         self.last_features = self.get_clock().now()
-        values = dict(zip(msg.name, msg.position))
-        changes = self.alarms.add_frame(stamp_to_ns(msg.header.stamp), values)
+        changes = self.alarms.add_frame(stamp_to_ns(msg.header.stamp), feature_values(msg))
         if changes:
             self._announce([self._rule_status(c.name, c) for c in changes])
 
@@ -133,21 +135,21 @@ class DetectorNode(GerotorNode):
         state = self._state
         if change is None and state != 'live':
             message = {'waiting': 'no frames yet', 'stale': 'no frames', 'ended': 'end of stream'}
-            return self.status(f'gerotor/sensor/{name}', 'STALE', message[state], {})
+            return self.status(sensor_status_name(name), 'STALE', message[state], {})
         level = self.alarms.sensor_level[name]
         message_text = check.reason if level != Level.OK else 'ok'
         return self.status(
-            f'gerotor/sensor/{name}', level.name, message_text, {'bad_blocks': check.bad_blocks}
+            sensor_status_name(name), level.name, message_text, {'bad_blocks': check.bad_blocks}
         )
 
     def _announce(self, statuses: list[DiagnosticStatus]) -> None:
-        array = DiagnosticArray()
-        array.header.stamp = self.get_clock().now().to_msg()
-        array.status = statuses
-        self.alerts_pub.publish(array)
+        self.alerts_pub.publish(diagnostic_array(statuses, self._now_ns()))
         self.publish_statuses(statuses)
         for s in statuses:
             self.get_logger().info(f'{s.name}: level {s.level} - {s.message}')
+
+    def _now_ns(self) -> int:
+        return int(self.get_clock().now().nanoseconds)
 
     def extra_statuses(self) -> list[DiagnosticStatus]:
         before = self._state
@@ -156,17 +158,12 @@ class DetectorNode(GerotorNode):
         statuses += [self._sensor_status(name) for name in self.alarms.sensors]
         if state != before and state == 'stale':
             # Data stopped while the source is still there: that is a fault, said once.
-            array = DiagnosticArray(status=statuses)
-            array.header.stamp = self.get_clock().now().to_msg()
-            self.alerts_pub.publish(array)
+            self.alerts_pub.publish(diagnostic_array(statuses, self._now_ns()))
         elif state != before and state == 'ended':
             # The source left: the stream ended normally, said once and not as a fault.
             level, message, values = self.node_status()
-            array = DiagnosticArray(
-                status=[self.status('gerotor/detector', level, message, values)]
-            )
-            array.header.stamp = self.get_clock().now().to_msg()
-            self.alerts_pub.publish(array)
+            status = self.status('gerotor/detector', level, message, values)
+            self.alerts_pub.publish(diagnostic_array([status], self._now_ns()))
             self.get_logger().info('end of stream: the daq/frames publishers left')
         return statuses
 

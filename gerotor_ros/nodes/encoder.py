@@ -18,18 +18,17 @@ import threading
 from typing import Any
 
 import numpy as np
-from sensor_msgs.msg import JointState
 
 from gerotor_ros.core.errors import ParameterError, SignalError
 from gerotor_ros.core.monitoring.sequencer import Block, Gap
 from gerotor_ros.core.signal.order import TachDetector, pulse_angles
-from gerotor_ros.core.sources import nidaqmx_encoder_plan
 from gerotor_ros.core.stream import StreamInfo
 from gerotor_ros.ros import qos
-from gerotor_ros.ros.frames import ns_to_stamp
+from gerotor_ros.ros.messages import JointState, joint_readings
 from gerotor_ros.ros.node import GerotorNode, run_node
 from gerotor_ros.ros.stream_input import StreamInput
-from gerotor_ros.specs import ENCODER_SPECS
+from gerotor_ros.sources import nidaqmx_encoder_plan
+from gerotor_ros.specs.sources import ENCODER_SPECS
 
 SPECS = ENCODER_SPECS
 
@@ -182,12 +181,7 @@ class EncoderNode(GerotorNode):
         if self._last is not None and stamp_ns > self._last[0]:
             velocity = (theta - self._last[1]) / ((stamp_ns - self._last[0]) * 1e-9)
         self._last = (stamp_ns, theta)
-        msg = JointState()
-        msg.header.stamp = ns_to_stamp(stamp_ns)
-        msg.name = ['input_shaft']
-        msg.position = [theta]
-        msg.velocity = [velocity]
-        self.pub.publish(msg)
+        self.pub.publish(joint_readings(['input_shaft'], [theta], [velocity], stamp_ns))
         self.readings += 1
 
     def node_status(self) -> tuple[str, str, dict[str, Any]]:

@@ -23,22 +23,19 @@ from collections import deque
 from typing import Any
 
 import numpy as np
-from diagnostic_msgs.msg import DiagnosticArray
-from sensor_msgs.msg import JointState
 
 from gerotor_ros.core.errors import ParameterError
+from gerotor_ros.core.monitoring.alarms import level_name
 from gerotor_ros.core.monitoring.sequencer import Block, Gap
 from gerotor_ros.core.signal.spectra import amplitude_spectrum
-from gerotor_ros.core.stream import StreamInfo
+from gerotor_ros.core.stream import StreamInfo, stamp_to_ns
 from gerotor_ros.ros import qos
-from gerotor_ros.ros.frames import stamp_to_ns
+from gerotor_ros.ros.messages import LEVELS, DiagnosticArray, JointState, feature_values
 from gerotor_ros.ros.node import GerotorNode, run_node
 from gerotor_ros.ros.stream_input import StreamInput
-from gerotor_ros.specs import FOXGLOVE_SPECS
+from gerotor_ros.specs.live import FOXGLOVE_SPECS
 
 SPECS = FOXGLOVE_SPECS
-
-LEVEL_NAMES = {0: 'OK', 1: 'WARN', 2: 'ERROR', 3: 'STALE'}
 
 NAMED_VALUES_SCHEMA = {
     'type': 'object',
@@ -50,7 +47,7 @@ ALERT_SCHEMA = {
     'type': 'object',
     'properties': {
         'name': {'type': 'string'},
-        'level': {'type': 'string', 'enum': list(LEVEL_NAMES.values())},
+        'level': {'type': 'string', 'enum': list(LEVELS)},
         'message': {'type': 'string'},
     },
 }
@@ -146,7 +143,7 @@ class FoxgloveNode(GerotorNode):
     def _forward(self, topic: str) -> Any:
         def send(msg: JointState) -> None:
             stamp = stamp_to_ns(msg.header.stamp)
-            values = {n: float(v) for n, v in zip(msg.name, msg.position)}
+            values = feature_values(msg)
             values['stamp_s'] = stamp * 1e-9
             self.channels[topic].log(values, log_time=stamp)
             self.sent += 1
@@ -155,12 +152,9 @@ class FoxgloveNode(GerotorNode):
 
     def _on_alerts(self, msg: DiagnosticArray) -> None:
         for status in msg.status:
-            raw = status.level
-            level = int.from_bytes(raw, 'little') if isinstance(raw, bytes) else int(raw)
             self._alerts.log(
-                {'name': status.name, 'level': LEVEL_NAMES.get(level, str(level)),
-                 'message': status.message}
-            )  # fmt: skip
+                {'name': status.name, 'level': level_name(status.level), 'message': status.message}
+            )
             self.sent += 1
 
     def _on_gap(self, gap: Gap) -> None:

@@ -14,15 +14,15 @@ from pathlib import Path
 from typing import Any
 
 from rclpy.clock import Clock, ClockType  # type: ignore[attr-defined]
-from rosgraph_msgs.msg import Clock as ClockMsg
 
 from gerotor_ros.bag.errors import BagError
 from gerotor_ros.bag.store import RawMessage, read_messages, topic_types
 from gerotor_ros.core.errors import ParameterError
 from gerotor_ros.ros import qos
-from gerotor_ros.ros.frames import ns_to_stamp
+from gerotor_ros.ros.messages import Clock as ClockMsg
+from gerotor_ros.ros.messages import clock_message, message_class
 from gerotor_ros.ros.node import GerotorNode, NodeFinishedError, run_node
-from gerotor_ros.specs import PLAYER_SPECS
+from gerotor_ros.specs.bags import PLAYER_SPECS
 from gerotor_ros.topics import LATCHED_TOPICS
 
 SPECS = PLAYER_SPECS
@@ -70,8 +70,7 @@ class PlayerNode(GerotorNode):
 
     def _publisher(self, msg: RawMessage) -> Any:
         if msg.topic not in self.pubs:
-            module, _, name = msg.msgtype.replace('/msg/', '.msg.').rpartition('.')
-            msg_class = getattr(__import__(module, fromlist=[name]), name)
+            msg_class = message_class(msg.msgtype)
             if msg.topic in LATCHED_TOPICS:
                 profile = qos.LATCHED
             elif msg.topic.endswith('/daq/frames'):
@@ -132,7 +131,7 @@ class PlayerNode(GerotorNode):
             )
             self.played += 1
             if self.clock_pub is not None:
-                self.clock_pub.publish(ClockMsg(clock=ns_to_stamp(msg.timestamp_ns)))
+                self.clock_pub.publish(clock_message(msg.timestamp_ns))
 
     def node_status(self) -> tuple[str, str, dict[str, Any]]:
         level, message, values = super().node_status()

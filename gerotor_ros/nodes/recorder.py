@@ -21,8 +21,9 @@ from gerotor_ros.bag.store import RETRY_S, BagWriter, frames_stamp_and_width
 from gerotor_ros.core.errors import ParameterError
 from gerotor_ros.core.monitoring.sequencer import BlockSequencer, Gap, Rejected, Segment
 from gerotor_ros.ros import qos
+from gerotor_ros.ros.messages import message_class
 from gerotor_ros.ros.node import GerotorNode, run_node
-from gerotor_ros.specs import RECORDER_SPECS
+from gerotor_ros.specs.bags import RECORDER_SPECS
 from gerotor_ros.topics import LATCHED_TOPICS, STANDARD_TOPICS, channel_topics
 
 SPECS = RECORDER_SPECS
@@ -77,8 +78,7 @@ class RecorderNode(GerotorNode):
                 continue
             msgtype = types[0]
             try:
-                module, _, name = msgtype.replace('/msg/', '.msg.').rpartition('.')
-                msg_class = getattr(__import__(module, fromlist=[name]), name)
+                msg_class = message_class(msgtype)
                 self.writer.add_topic(topic, msgtype, latched=topic in LATCHED_TOPICS)
             except (ImportError, AttributeError, BagError) as exc:
                 self.report_error(f'cannot record {topic} ({msgtype}): {exc}', 'unknown type')

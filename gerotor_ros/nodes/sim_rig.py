@@ -14,17 +14,22 @@ import numpy as np
 
 # Humble defines ClockType in rclpy.clock; later releases re-export it there.
 from rclpy.clock import Clock, ClockType  # type: ignore[attr-defined]
-from sensor_msgs.msg import JointState, PointCloud2
-from std_msgs.msg import String
 
 from gerotor_ros.core.errors import GerotorError, ParameterError
-from gerotor_ros.core.rig import build_rig
+from gerotor_ros.core.rig.config import SIM_RIG_SPECS
+from gerotor_ros.core.rig.simulated import build_rig
 from gerotor_ros.ros import qos
-from gerotor_ros.ros.frames import frames_message, info_message, ns_to_stamp
+from gerotor_ros.ros.frames import frames_message, info_message
+from gerotor_ros.ros.messages import JointState, PointCloud2, String, joint_readings
 from gerotor_ros.ros.node import GerotorNode, NodeFinishedError, run_node
-from gerotor_ros.specs import SIM_RIG_SPECS
 
 TRUTH_CHANNELS = ['dte12_m', 'dte23_m', 'contact12', 'contact23', 'a12_m_s2', 'omega1_rad_s']
+
+SHAFTS = ('input_shaft', 'idle_shaft', 'output_shaft')
+"""Joint names of the ``encoder/joint_states`` readings (angles in rad, speeds in rad/s)."""
+
+SHAFT_ANGLES = ('encoder_rad', 'theta2_rad', 'theta3_rad')
+"""The rig's truth keys of the angles of :data:`SHAFTS` (rad)."""
 
 SPECS = SIM_RIG_SPECS
 
@@ -129,17 +134,14 @@ class SimRigNode(GerotorNode):
         p = self.rig.model
         ratios = (1.0, p.teeth_input / p.teeth_idler, p.teeth_input / p.teeth_output)
         for k in range(-index % self.encoder_step, block.samples.shape[0], self.encoder_step):
-            msg = JointState()
-            msg.header.stamp = ns_to_stamp(self.t0_ns + round((index + k) * 1e9 / self.fs))
-            msg.header.frame_id = frame_id
-            msg.name = ['input_shaft', 'idle_shaft', 'output_shaft']
-            msg.position = [
-                float(block.truth['encoder_rad'][k]),
-                float(block.truth['theta2_rad'][k]),
-                float(block.truth['theta3_rad'][k]),
-            ]
             omega = float(block.truth['omega1_rad_s'][k])
-            msg.velocity = [omega * r for r in ratios]
+            msg = joint_readings(
+                SHAFTS,
+                [float(block.truth[key][k]) for key in SHAFT_ANGLES],
+                [omega * r for r in ratios],
+                self.t0_ns + round((index + k) * 1e9 / self.fs),
+                frame_id,
+            )
             self.publish_paced(self.encoder_pub, msg, 'encoder reading', SOURCE_PATIENCE_S)
 
     def node_status(self) -> tuple[str, str, dict[str, Any]]:

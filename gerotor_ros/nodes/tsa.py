@@ -10,30 +10,20 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-from sensor_msgs.msg import JointState, PointCloud2
 
 from gerotor_ros.core.errors import SignalError
-from gerotor_ros.core.monitoring.processors import FrameOutput, TsaOutput, TsaProcessor
+from gerotor_ros.core.monitoring.config import TSA_SPECS
 from gerotor_ros.core.monitoring.sequencer import Block, Gap
+from gerotor_ros.core.monitoring.tsa_processor import FrameOutput, TsaOutput, TsaProcessor
 from gerotor_ros.core.monitoring.warmup import warm_up
-from gerotor_ros.core.stream import StreamInfo
+from gerotor_ros.core.stream import StreamInfo, stamp_to_ns
 from gerotor_ros.ros import qos
-from gerotor_ros.ros.frames import frames_message, ns_to_stamp, stamp_to_ns
+from gerotor_ros.ros.frames import frames_message
+from gerotor_ros.ros.messages import JointState, PointCloud2, feature_vector
 from gerotor_ros.ros.node import GerotorNode, run_node
 from gerotor_ros.ros.stream_input import StreamInput
-from gerotor_ros.specs import TSA_SPECS
 
 SPECS = TSA_SPECS
-
-
-def named_values(values: dict[str, float], stamp_ns: int, frame_id: str) -> JointState:
-    """Return a JointState carrying named floats (the project's stamped feature vector)."""
-    msg = JointState()
-    msg.header.stamp = ns_to_stamp(stamp_ns)
-    msg.header.frame_id = frame_id
-    msg.name = list(values)
-    msg.position = [float(v) for v in values.values()]
-    return msg
 
 
 class TsaNode(GerotorNode):
@@ -119,7 +109,7 @@ class TsaNode(GerotorNode):
         stamp = self.input.index_to_ns(frame.start_index)
         values = {'speed_rpm': frame.speed_rpm, **frame.values}
         self._pub(f'monitor/{frame.channel}', JointState).publish(
-            named_values(values, stamp, frame.channel)
+            feature_vector(list(values), values.values(), stamp, frame.channel)
         )
         self.frames_out += 1
         self.last_speed = frame.speed_rpm
@@ -133,7 +123,9 @@ class TsaNode(GerotorNode):
             'speed_rpm': record.speed_rpm,
             **record.values,
         }
-        self._pub(f'{base}/features', JointState).publish(named_values(values, stamp, channel))
+        self._pub(f'{base}/features', JointState).publish(
+            feature_vector(list(values), values.values(), stamp, channel)
+        )
         if self.params['publish_waveforms']:
             m = record.tsa.size
             wave = np.column_stack([2 * np.pi * np.arange(m) / m, record.tsa])

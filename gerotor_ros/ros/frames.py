@@ -1,7 +1,7 @@
 """``daq/frames`` (PointCloud2) and ``daq/info`` (String JSON) conversions.
 
 One PointCloud2 = one block of simultaneously sampled frames: ``height = 1``, ``width = N``,
-one FLOAT32 field per channel, interleaved little-endian (see ../shared/DESIGN.md).
+one FLOAT32 field per channel, interleaved little-endian (see docs/contract.md).
 """
 
 from __future__ import annotations
@@ -13,12 +13,10 @@ from sensor_msgs.msg import PointCloud2, PointField
 from std_msgs.msg import String
 
 from gerotor_ros.core.errors import SignalError
-from gerotor_ros.core.stream import StreamInfo
+from gerotor_ros.core.stream import StreamInfo, stamp_to_ns
 
-
-def stamp_to_ns(stamp: Time) -> int:
-    """Return a ``builtin_interfaces/Time`` as integer nanoseconds."""
-    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+# stamp_to_ns is ROS-free (the bag tools use it too); the nodes take it from here.
+__all__ = ['frames_array', 'frames_message', 'info_message', 'ns_to_stamp', 'stamp_to_ns']
 
 
 def ns_to_stamp(ns: int) -> Time:

@@ -9,38 +9,27 @@ from collections.abc import Callable, Sequence
 from typing import Any
 
 import rclpy
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 
 from gerotor_ros.core.errors import GerotorError, ParameterError
 from gerotor_ros.core.params import ParamSet
-from gerotor_ros.nodes import interrupted_while_loading
 from gerotor_ros.ros import qos
+from gerotor_ros.ros.messages import (
+    DiagnosticArray,
+    DiagnosticStatus,
+    diagnostic_array,
+    diagnostic_status,
+)
 from gerotor_ros.ros.params import HOSTED_NAMES, check_params_files, declare_params
+from gerotor_ros.ros.runtime import interrupted_while_loading
 from gerotor_ros.specs import check_together
 
 try:
     from rclpy.event_handler import PublisherEventCallbacks
 except ImportError:  # Humble: the same class lived in rclpy.qos_event
     from rclpy.qos_event import PublisherEventCallbacks
-
-LEVELS = {
-    'OK': DiagnosticStatus.OK,
-    'WARN': DiagnosticStatus.WARN,
-    'ERROR': DiagnosticStatus.ERROR,
-    'STALE': DiagnosticStatus.STALE,
-}
-
-
-def key_values(values: dict[str, Any]) -> list[KeyValue]:
-    """Return ``values`` as KeyValue pairs (floats with 6 significant digits)."""
-    out = []
-    for key, value in values.items():
-        text = f'{value:.6g}' if isinstance(value, float) else str(value)
-        out.append(KeyValue(key=key, value=text))
-    return out
 
 
 class NodeFinishedError(Exception):
@@ -133,22 +122,15 @@ class GerotorNode(Node):
 
     def publish_statuses(self, statuses: Sequence[DiagnosticStatus]) -> None:
         """Publish ``statuses`` on /diagnostics stamped with the node clock."""
-        array = DiagnosticArray()
-        array.header.stamp = self.get_clock().now().to_msg()
-        array.status = list(statuses)
-        self._diagnostics_pub.publish(array)
+        self._diagnostics_pub.publish(
+            diagnostic_array(statuses, self.get_clock().now().nanoseconds)
+        )
 
     def status(
         self, name: str, level: str, message: str, values: dict[str, Any]
     ) -> DiagnosticStatus:
         """Build one DiagnosticStatus with this node's hardware id."""
-        return DiagnosticStatus(
-            level=LEVELS[level],
-            name=name,
-            message=message,
-            hardware_id=self.get_fully_qualified_name(),
-            values=key_values(values),
-        )
+        return diagnostic_status(name, level, message, self.get_fully_qualified_name(), values)
 
     def _publish_heartbeat(self) -> None:
         level, message, values = self.node_status()

@@ -12,21 +12,20 @@ from collections.abc import Callable
 
 from rclpy.qos import ReliabilityPolicy
 from rclpy.qos_overriding_options import QoSOverridingOptions
-from sensor_msgs.msg import PointCloud2
-from std_msgs.msg import String
 
 from gerotor_ros.core.errors import SignalError
 from gerotor_ros.core.monitoring.sequencer import (
     Block,
     BlockSequencer,
-    Event,
+    EventHandlers,
     Gap,
     Rejected,
     Segment,
 )
-from gerotor_ros.core.stream import StreamInfo
+from gerotor_ros.core.stream import StreamInfo, stamp_to_ns
 from gerotor_ros.ros import qos
-from gerotor_ros.ros.frames import frames_array, stamp_to_ns
+from gerotor_ros.ros.frames import frames_array
+from gerotor_ros.ros.messages import PointCloud2, String
 from gerotor_ros.ros.node import GerotorNode
 
 
@@ -62,6 +61,9 @@ class StreamInput:
         self._on_block = on_block
         self._on_gap = on_gap
         self.sequencer = BlockSequencer()
+        self._events = EventHandlers(
+            segment=self._segment, block=self._block, gap=self._gap, rejected=self._rejected
+        )
         self.last_stamp_ns: int | None = None
         self.rejected_info = ''
         """Why the last daq/info was refused (empty once a valid one is in force)."""
@@ -128,7 +130,7 @@ class StreamInput:
         return self.sequencer.index_to_ns(index)
 
     def _info_cb(self, msg: String) -> None:
-        self._dispatch(self.sequencer.add_info_json(msg.data))
+        self._events.dispatch(self.sequencer.add_info_json(msg.data))
 
     def _frames_cb(self, msg: PointCloud2) -> None:
         if not self._qos_timer.is_canceled():
@@ -140,25 +142,25 @@ class StreamInput:
         except SignalError as exc:
             self._node.report_error(f'dropped block at {stamp_ns} ns: {exc}', 'malformed block')
             return
-        self._dispatch(self.sequencer.add_block(stamp_ns, names, block))
+        self._events.dispatch(self.sequencer.add_block(stamp_ns, names, block))
 
-    def _dispatch(self, events: list[Event]) -> None:
-        for event in events:
-            if isinstance(event, Block):
-                self.last_stamp_ns = event.stamp_ns
-                self._on_block(event)
-            elif isinstance(event, Gap):
-                self._node.report_error(
-                    f'gap of {event.missing} samples before sample {event.index + event.missing}',
-                    'gap',
-                )
-                self._on_gap(event)
-            elif isinstance(event, Segment):
-                self.rejected_info = ''
-                self._on_segment(event.info)
-            elif isinstance(event, Rejected):
-                if event.kind == 'bad daq/info':
-                    self.rejected_info = event.reason
-                self._node.report_error(event.reason, event.kind)
-                if self._on_rejected is not None:
-                    self._on_rejected(event)
+    def _block(self, block: Block) -> None:
+        self.last_stamp_ns = block.stamp_ns
+        self._on_block(block)
+
+    def _gap(self, gap: Gap) -> None:
+        self._node.report_error(
+            f'gap of {gap.missing} samples before sample {gap.index + gap.missing}', 'gap'
+        )
+        self._on_gap(gap)
+
+    def _segment(self, segment: Segment) -> None:
+        self.rejected_info = ''
+        self._on_segment(segment.info)
+
+    def _rejected(self, rejected: Rejected) -> None:
+        if rejected.kind == 'bad daq/info':
+            self.rejected_info = rejected.reason
+        self._node.report_error(rejected.reason, rejected.kind)
+        if self._on_rejected is not None:
+            self._on_rejected(rejected)

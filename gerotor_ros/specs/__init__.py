@@ -8,40 +8,43 @@ takes the very ``--params-file`` YAML files the nodes take.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from gerotor_ros.core.errors import ParameterError
-from gerotor_ros.core.params import ParamSet, load_params_file
-from gerotor_ros.specs.bags import PLAYER_SPECS, RECORDER_SPECS
-from gerotor_ros.specs.live import FOXGLOVE_SPECS
-from gerotor_ros.specs.monitoring import (
+from gerotor_ros.core.monitoring.config import (
     BAND_RMS_SPECS,
     DETECTOR_SPECS,
+    GEAR_TRAIN_SPECS,
     RULES,
+    TACH_SPECS,
     TSA_SPECS,
+    MonitoringParams,
+    check_detector,
     monitor_config,
     rule_config,
 )
-from gerotor_ros.specs.shared import GEAR_TRAIN_SPECS, TACH_SPECS
+from gerotor_ros.core.params import ParamSet, load_params_file
+from gerotor_ros.executables import MONITOR_NODES, NODE_NAMES
+from gerotor_ros.specs.bags import PLAYER_SPECS, RECORDER_SPECS
+from gerotor_ros.specs.live import FOXGLOVE_SPECS
 from gerotor_ros.specs.sources import DAQ_SPECS, ENCODER_SPECS, SIM_RIG_SPECS
 
-NODE_SPECS: dict[str, ParamSet] = {
-    'band_rms': BAND_RMS_SPECS,
-    'daq': DAQ_SPECS,
-    'detector': DETECTOR_SPECS,
-    'encoder': ENCODER_SPECS,
-    'foxglove': FOXGLOVE_SPECS,
-    'player': PLAYER_SPECS,
-    'recorder': RECORDER_SPECS,
+_SPECS: dict[str, ParamSet] = {
     'sim_rig': SIM_RIG_SPECS,
+    'daq': DAQ_SPECS,
+    'encoder': ENCODER_SPECS,
     'tsa': TSA_SPECS,
+    'band_rms': BAND_RMS_SPECS,
+    'detector': DETECTOR_SPECS,
+    'recorder': RECORDER_SPECS,
+    'player': PLAYER_SPECS,
+    'foxglove': FOXGLOVE_SPECS,
 }
-"""Executable name -> its parameter spec."""
 
-MONITOR_NODES = ('tsa', 'band_rms', 'detector')
-"""The nodes whose processing the offline replay repeats."""
+NODE_SPECS: dict[str, ParamSet] = {name: _SPECS[name] for name in NODE_NAMES}
+"""Executable name -> its parameter spec, in the order of
+:data:`gerotor_ros.executables.EXECUTABLES` (a node without a spec is a KeyError here)."""
 
 
 def node_specs(node: str) -> ParamSet:
@@ -84,39 +87,20 @@ def check_together(node: str, values: dict[str, Any]) -> None:
         above its danger level, an empty speed range, ...).
     """
     if node == 'detector':
-        for rule in RULES:
-            rule_config(rule, values)  # its message names the rule
+        check_detector(values)
 
 
-@dataclass(frozen=True)
-class MonitoringParams:
-    """The validated parameters of the three monitors, as the live nodes would read them."""
+def monitoring_params(files: Sequence[str | Path] = ()) -> MonitoringParams:
+    """Read the monitors' sections of ROS 2 parameter files (``/**/tsa:`` ...).
 
-    tsa: dict[str, Any] = field(default_factory=lambda: node_params('tsa'))
-    band_rms: dict[str, Any] = field(default_factory=lambda: node_params('band_rms'))
-    detector: dict[str, Any] = field(default_factory=lambda: node_params('detector'))
+    Sections of the other nodes are validated too, as a node reading the file would.
 
-    @classmethod
-    def from_files(cls, files: Sequence[str | Path] = ()) -> MonitoringParams:
-        """Read the monitors' sections of ROS 2 parameter files (``/**/tsa:`` ...).
-
-        Raises
-        ------
-        ParameterError
-            If a file is unreadable or a value is invalid for its node.
-        """
-        return cls(*(node_params(node, files) for node in MONITOR_NODES))
-
-    def with_tsa(self, **values: Any) -> MonitoringParams:
-        """Return a copy with some tsa parameters changed (validated)."""
-        return MonitoringParams(
-            TSA_SPECS.validate({**self.tsa, **values}), self.band_rms, self.detector
-        )
-
-    def with_detector(self, **values: Any) -> MonitoringParams:
-        """Return a copy with some detector parameters changed (validated)."""
-        detector = DETECTOR_SPECS.validate({**self.detector, **values})
-        return MonitoringParams(self.tsa, self.band_rms, detector)
+    Raises
+    ------
+    ParameterError
+        If a file is unreadable or a value is invalid for its node.
+    """
+    return MonitoringParams(*(node_params(node, files) for node in MONITOR_NODES))
 
 
 __all__ = [
@@ -136,6 +120,7 @@ __all__ = [
     'TSA_SPECS',
     'MonitoringParams',
     'check_together',
+    'monitoring_params',
     'monitor_config',
     'node_params',
     'node_specs',

@@ -3,9 +3,14 @@
 :class:`MonitoringPipeline` takes the messages of a bag in log order (``daq/info``,
 ``daq/frames``, encoder readings), sequences them with the
 :class:`~gerotor_ros.core.monitoring.sequencer.BlockSequencer` the live nodes use and runs
-the same :mod:`~gerotor_ros.core.monitoring.processors`. What the live nodes publish per
-frame is summed into :class:`ChannelSummary` objects (memory independent of the length of
+the same processors (:mod:`~gerotor_ros.core.monitoring.tsa_processor`,
+:mod:`~gerotor_ros.core.monitoring.band_processor`,
+:mod:`~gerotor_ros.core.monitoring.alarm_processor`). What the live nodes publish per frame is
+summed into :class:`ChannelSummary` objects (memory independent of the length of
 the stream), and alarm level changes are collected as the ``alerts`` of the report.
+
+Why this module is long (~510 lines): the dispatcher of a bag's messages and the summaries
+of what the live nodes publish belong together (a summary for each published value).
 """
 
 from __future__ import annotations
@@ -18,28 +23,26 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
-from gerotor_ros.core.detect import Level
 from gerotor_ros.core.errors import SignalError
-from gerotor_ros.core.monitoring.processors import (
-    AlarmProcessor,
-    BandProcessor,
-    FrameOutput,
-    TsaProcessor,
-)
+from gerotor_ros.core.monitoring.alarm_processor import AlarmProcessor
+from gerotor_ros.core.monitoring.alarms import Level, sensor_channel, sensor_status_name
+from gerotor_ros.core.monitoring.band_processor import BandProcessor
+from gerotor_ros.core.monitoring.config import MonitoringParams
 from gerotor_ros.core.monitoring.sequencer import (
     Block,
     BlockSequencer,
     Event,
+    EventHandlers,
     Gap,
     Rejected,
     Segment,
 )
+from gerotor_ros.core.monitoring.tsa_processor import FrameOutput, TsaProcessor
 from gerotor_ros.core.signal.bands import power_spectrum
 from gerotor_ros.core.stream import StreamInfo
-from gerotor_ros.specs import MonitoringParams
 
 if TYPE_CHECKING:  # the compiled kernels load only where the tsa processor is built
-    from gerotor_ros.core.monitor import TsaFeatures
+    from gerotor_ros.core.monitoring.chain import TsaFeatures
 
 FloatArray = NDArray[np.float64]
 
@@ -240,6 +243,9 @@ class MonitoringPipeline:
         self._batch_samples = 0
         self._spectrum: dict[str, list[NDArray[np.floating]]] = {}
         self._spectrum_samples = 0
+        self._events = EventHandlers(
+            segment=self._segment, block=self._block, gap=self._gap, rejected=self._rejected
+        )
 
     # -- input ------------------------------------------------------------------------------
     @property
@@ -280,24 +286,18 @@ class MonitoringPipeline:
 
     # -- events -----------------------------------------------------------------------------
     def _handle(self, events: list[Event]) -> None:
-        for event in events:
-            if isinstance(event, Block):
-                self._block(event)
-            elif isinstance(event, Gap):
-                self._flush()
-                self._gap(event)
-            elif isinstance(event, Segment):
-                self._flush()
-                self._segment(event.info)
-            elif isinstance(event, Rejected):
-                self._problem(event.kind, event.reason)
-                if event.channels and self.alarms is not None and self.end_ns is not None:
-                    self._flush()
-                    for change in self.alarms.add_bad_block(event.channels, 'NaN/inf samples'):
-                        name = f'gerotor/sensor/{change.channel}'
-                        self._alert(name, change.level, self.end_ns)
+        self._events.dispatch(events)
 
-    def _segment(self, info: StreamInfo) -> None:
+    def _rejected(self, event: Rejected) -> None:
+        self._problem(event.kind, event.reason)
+        if event.channels and self.alarms is not None and self.end_ns is not None:
+            self._flush()
+            for change in self.alarms.add_bad_block(event.channels, 'NaN/inf samples'):
+                self._alert(sensor_status_name(change.channel), change.level, self.end_ns)
+
+    def _segment(self, segment: Segment) -> None:
+        self._flush()  # the batch belongs to the segment before
+        info = segment.info
         p = self.params
         if self.first_info is None:
             self.first_info = info
@@ -326,6 +326,7 @@ class MonitoringPipeline:
         self._spectrum_samples = 0
 
     def _gap(self, gap: Gap) -> None:
+        self._flush()  # the batch is contiguous samples: it ends before the gap
         assert self.tsa is not None and self.bands is not None
         self.gaps.append(
             {'start_s': self._rel_s(self.sequencer.index_to_ns(gap.index)),
@@ -366,7 +367,7 @@ class MonitoringPipeline:
         if self.alarms is not None:
             invalid = batch[0].invalid
             for number, change in self.alarms.add_blocks(data, batch[0].data.shape[0], invalid):
-                name = f'gerotor/sensor/{change.channel}'
+                name = sensor_status_name(change.channel)
                 self._alert(name, change.level, batch[number].stamp_ns)
         try:
             frames, records = self.tsa.add_block(index, data, batch[0].invalid)
@@ -415,8 +416,8 @@ class MonitoringPipeline:
 
     def _alert(self, name: str, level: Level, stamp_ns: int) -> None:
         t = self._rel_s(stamp_ns)
-        if name.startswith('gerotor/sensor/') and level >= Level.ERROR and self.alarms:
-            channel = name.rsplit('/', 1)[1]
+        channel = sensor_channel(name)
+        if channel is not None and level >= Level.ERROR and self.alarms:
             self._problem(
                 'sensor fault',
                 f'sensor fault on {channel} from {t:.2f} s: {self.alarms.sensors[channel].reason}',

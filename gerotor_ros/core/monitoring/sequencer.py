@@ -15,6 +15,7 @@ a :class:`BlockSequencer` and act on the events it returns. It alone decides
 from __future__ import annotations
 
 from collections import deque
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 
 import numpy as np
@@ -74,6 +75,33 @@ class Rejected:
 
 
 Event = Segment | Gap | Block | Rejected
+
+
+@dataclass(frozen=True)
+class EventHandlers:
+    """What a consumer of the sequencer does with each kind of event.
+
+    The live nodes' stream input and the offline pipeline both hand the sequencer's events
+    to :meth:`dispatch`, so they take them apart alike.
+    """
+
+    segment: Callable[[Segment], None]
+    block: Callable[[Block], None]
+    gap: Callable[[Gap], None]
+    rejected: Callable[[Rejected], None]
+
+    def dispatch(self, events: Iterable[Event]) -> None:
+        """Call the handler of each event's kind, in the order of ``events``."""
+        for event in events:
+            if isinstance(event, Block):  # first: nearly every event is one
+                self.block(event)
+            elif isinstance(event, Gap):
+                self.gap(event)
+            elif isinstance(event, Segment):
+                self.segment(event)
+            elif isinstance(event, Rejected):
+                self.rejected(event)
+
 
 JUMP_S = 1.0
 """A block stamped this much away from where the stream should be is held until confirmed."""

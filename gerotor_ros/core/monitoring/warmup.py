@@ -25,8 +25,8 @@ def warm_up(fs: float = 51200.0, seconds: float = 0.5) -> float:
     The blocks are interleaved float32 like ``daq/frames``, so the kernels are compiled for
     the array types and layouts the live stream gives them. Returns the seconds it took.
     """
-    from gerotor_ros.core.monitoring.processors import TsaProcessor
-    from gerotor_ros.specs import MonitoringParams
+    from gerotor_ros.core.monitoring.config import MonitoringParams
+    from gerotor_ros.core.monitoring.tsa_processor import TsaProcessor
 
     start = time.perf_counter()
     params = dict(MonitoringParams().tsa)

@@ -1,0 +1,326 @@
+"""Lab recordings as sources: WAV/FLAC, TDMS, CSV and MATLAB files.
+
+File readers stream blocks (never the whole file): WAV/FLAC (soundfile), TDMS (npTDMS),
+CSV; MATLAB files (scipy.io for v5, h5py for v7.3) are loaded whole, as MATLAB does.
+:func:`open_file` picks the reader from the extension. A missing library is a
+:class:`SourceError` that says what to install.
+"""
+
+from __future__ import annotations
+
+import csv
+from collections.abc import Callable, Iterator, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from gerotor_ros.sources.base import FloatArray, SourceBase
+from gerotor_ros.sources.channels import ChannelSpec, column_index, scales, stream_info
+from gerotor_ros.sources.errors import SourceError
+
+
+class FileSource(SourceBase):
+    """Base of the file readers: a lab recording streamed as calibrated blocks.
+
+    Parameters
+    ----------
+    path : Path
+        The recording.
+    channels : sequence of ChannelSpec
+        Which columns/channels to publish, with their calibration.
+    block_size : int
+        Samples per block.
+    sample_rate_hz : float
+        Sample rate (Hz) for files that do not carry it (0 = from the file); a file's own
+        rate is overridden when given.
+
+    Attributes
+    ----------
+    fs : float
+        Sample rate of the recording (Hz).
+    info : StreamInfo
+        ``daq/info`` of the stream, source ``file``.
+
+    Raises
+    ------
+    SourceError
+        If the file does not exist, cannot be read, or lacks a mapped channel.
+    """
+
+    def __init__(
+        self,
+        path: Path,
+        channels: Sequence[ChannelSpec],
+        block_size: int,
+        sample_rate_hz: float = 0.0,
+    ) -> None:
+        self.path = Path(path)
+        if not self.path.exists():
+            raise SourceError(f'no recording at {self.path}')
+        self.channels = list(channels)
+        self.block_size = block_size
+        self._scales = scales(self.channels)
+        self.fs = self._open(sample_rate_hz)
+        self.info = stream_info(self.channels, self.fs, block_size, 'file', file=str(self.path))
+
+    def _open(self, fs: float) -> float:
+        """Check the file against the channel map; return its sample rate (Hz)."""
+        raise NotImplementedError
+
+    def _read(self) -> Iterator[FloatArray]:
+        """Yield the file's blocks from its first sample, calibrated."""
+        raise NotImplementedError
+
+    def blocks(self) -> Iterator[FloatArray]:
+        """Yield calibrated blocks of shape (block_size, channels); the last may be shorter.
+
+        Each call starts again from the first sample.
+        """
+        self.start()
+        return self._read()
+
+
+class SoundFileSource(FileSource):
+    """A WAV or FLAC file through soundfile; samples in [-1, 1] times ``scale``."""
+
+    def _open(self, fs: float) -> float:
+        try:
+            import soundfile
+        except ImportError:
+            raise SourceError('WAV files need soundfile: pip install soundfile') from None
+        try:
+            meta = soundfile.info(str(self.path))
+        except RuntimeError as exc:
+            raise SourceError(f'{self.path}: not a readable sound file: {exc}') from None
+        self._columns = [column_index(c, meta.channels, 'sound file') for c in self.channels]
+        self._soundfile = soundfile
+        # The header's rate is what the samples were taken at: sample_rate_hz is not used.
+        return float(meta.samplerate)
+
+    def _read(self) -> Iterator[FloatArray]:
+        for raw in self._soundfile.blocks(
+            str(self.path), blocksize=self.block_size, dtype='float64', always_2d=True
+        ):
+            yield raw[:, self._columns] * self._scales
+
+
+class TdmsSource(FileSource):
+    """A TDMS file through npTDMS; channels named ``group/channel``."""
+
+    def _open(self, fs: float) -> float:
+        try:
+            from nptdms import TdmsFile
+        except ImportError:
+            raise SourceError('TDMS files need npTDMS: pip install npTDMS') from None
+        try:
+            self._handle = TdmsFile.open(str(self.path))
+        except Exception as exc:  # npTDMS raises several kinds on a bad file
+            raise SourceError(f'{self.path}: not a readable TDMS file: {exc}') from None
+        self._tdms = []
+        for c in self.channels:
+            group, _, name = c.source.partition('/')
+            try:
+                self._tdms.append(self._handle[group][name])
+            except KeyError:
+                known = [
+                    f'{g.name}/{ch.name}' for g in self._handle.groups() for ch in g.channels()
+                ]
+                self._handle.close()
+                raise SourceError(
+                    f'channel {c.name}: no TDMS channel {c.source!r}; the file has {known}'
+                ) from None
+        increment = self._tdms[0].properties.get('wf_increment')
+        rate = float(fs) if fs else (1.0 / float(increment) if increment else 0.0)
+        if not rate > 0:
+            self._handle.close()
+            raise SourceError(f'{self.path}: no wf_increment property: give sample_rate_hz')
+        self._n = min(len(ch) for ch in self._tdms)
+        return rate
+
+    def _read(self) -> Iterator[FloatArray]:
+        for start in range(0, self._n, self.block_size):
+            stop = min(start + self.block_size, self._n)
+            yield (
+                np.column_stack([ch[start:stop] for ch in self._tdms]).astype(np.float64)
+                * self._scales
+            )
+
+    def _close(self) -> None:
+        # The streaming reader keeps the file open: a second pass (loop) reads it again.
+        self._handle.close()
+
+
+class CsvSource(FileSource):
+    """A CSV file: columns by header name or number; the rate from ``time_s`` if present."""
+
+    def _open(self, fs: float) -> float:
+        with self.path.open(newline='') as handle:
+            header = next(csv.reader(handle), None)
+        if header is None:
+            raise SourceError(f'{self.path}: empty CSV file')
+        self._has_header = any(not _is_number(h) for h in header)
+        if self._has_header:
+            names = [h.strip() for h in header]
+        else:
+            names = [str(i) for i in range(len(header))]
+        cols = []
+        for c in self.channels:
+            if c.source in names:
+                cols.append(names.index(c.source))
+            else:
+                cols.append(column_index(c, len(names), 'CSV file'))
+        self._columns = cols
+        time_col = names.index('time_s') if 'time_s' in names else None
+        if fs:
+            return float(fs)
+        if time_col is None:
+            raise SourceError(f'{self.path}: no time_s column: give sample_rate_hz')
+        t = np.loadtxt(
+            self.path,
+            delimiter=',',
+            skiprows=1 if self._has_header else 0,
+            usecols=[time_col],
+            max_rows=1000,
+        )
+        steps = np.diff(t)
+        if t.size < 2 or np.any(steps <= 0):
+            raise SourceError(f'{self.path}: time_s must increase')
+        # Over the whole span: times printed with few decimals round every step.
+        return float((t.size - 1) / float(t[-1] - t[0]))
+
+    def _read(self) -> Iterator[FloatArray]:
+        with self.path.open(newline='') as handle:
+            reader = csv.reader(handle)
+            if self._has_header:
+                next(reader)
+            rows: list[list[float]] = []
+            for line, row in enumerate(reader, start=2 if self._has_header else 1):
+                try:
+                    rows.append([float(row[i]) for i in self._columns])
+                except (ValueError, IndexError):
+                    raise SourceError(
+                        f'{self.path}: line {line} is not numeric in the mapped columns'
+                    ) from None
+                if len(rows) == self.block_size:
+                    yield np.asarray(rows) * self._scales
+                    rows = []
+            if rows:
+                yield np.asarray(rows) * self._scales
+
+
+class MatSource(FileSource):
+    """A MATLAB file, loaded whole; channels named ``variable`` or ``variable/column``."""
+
+    def _open(self, fs: float) -> float:
+        variables = _mat_variables(self.path)
+        columns = []
+        for c in self.channels:
+            name, _, col = c.source.partition('/')
+            if name not in variables:
+                known = sorted(k for k, v in variables.items() if np.asarray(v).size > 1)
+                raise SourceError(
+                    f'channel {c.name}: no variable {name!r} in {self.path}; it has {known}'
+                )
+            data = np.asarray(variables[name], dtype=np.float64)
+            if data.ndim == 1 or 1 in data.shape:
+                columns.append(data.reshape(-1))
+                continue
+            # A matrix: samples along its longer axis; the column index after the slash.
+            matrix = data if data.shape[0] >= data.shape[1] else data.T
+            try:
+                columns.append(matrix[:, int(col or 0)])
+            except (ValueError, IndexError):
+                raise SourceError(
+                    f'channel {c.name}: {name!r} is a {matrix.shape[0]} x {matrix.shape[1]} '
+                    f'matrix; name a column: {name}/0 .. {name}/{matrix.shape[1] - 1}'
+                ) from None
+        rate = float(fs) if fs else 0.0
+        if not rate:
+            for key in ('fs', 'Fs', 'FS', 'sample_rate', 'sample_rate_hz', 'SampleRate'):
+                if key in variables and np.asarray(variables[key]).size == 1:
+                    rate = float(np.asarray(variables[key]).reshape(-1)[0])
+                    break
+        if not rate > 0:
+            raise SourceError(f'{self.path}: no fs variable: give sample_rate_hz')
+        n = min(c.size for c in columns)
+        self._table = np.column_stack([c[:n] for c in columns])
+        return rate
+
+    def _read(self) -> Iterator[FloatArray]:
+        for start in range(0, self._table.shape[0], self.block_size):
+            yield self._table[start : start + self.block_size] * self._scales
+
+
+FILE_KINDS: dict[str, Callable[[Path, Sequence[ChannelSpec], int, float], FileSource]] = {
+    '.wav': SoundFileSource,
+    '.flac': SoundFileSource,
+    '.tdms': TdmsSource,
+    '.csv': CsvSource,
+    '.mat': MatSource,
+}
+"""The reader of each extension (lower case)."""
+
+
+def open_file(
+    path: Path, channels: Sequence[ChannelSpec], block_size: int, sample_rate_hz: float = 0.0
+) -> FileSource:
+    """Open the recording at ``path`` with the reader of its extension.
+
+    Parameters
+    ----------
+    path : Path
+        ``.wav``, ``.flac``, ``.tdms``, ``.csv`` or ``.mat`` file.
+    channels : sequence of ChannelSpec
+        Which columns/channels to publish, with their calibration.
+    block_size : int
+        Samples per block.
+    sample_rate_hz : float
+        Sample rate (Hz) for CSV files without ``time_s``, TDMS files without
+        ``wf_increment`` and MATLAB files without ``fs`` (0 = from the file).
+
+    Raises
+    ------
+    SourceError
+        If there is no file, its kind is unknown, or it cannot be read with that map.
+    """
+    path = Path(path)
+    if not path.exists():
+        raise SourceError(f'no recording at {path}')
+    kind = path.suffix.lower()
+    if kind not in FILE_KINDS:
+        raise SourceError(
+            f'{path}: unknown recording type {kind!r} (use .wav, .flac, .tdms, .csv or .mat)'
+        )
+    return FILE_KINDS[kind](path, channels, block_size, sample_rate_hz)
+
+
+def _mat_variables(path: Path) -> dict[str, Any]:
+    """Return the variables of a MATLAB file: v4-v7 through scipy.io, v7.3 through h5py."""
+    from scipy import io as sio
+
+    try:
+        return {k: v for k, v in sio.loadmat(str(path)).items() if not k.startswith('__')}
+    except NotImplementedError:
+        pass  # v7.3: an HDF5 file
+    except (ValueError, OSError) as exc:
+        raise SourceError(f'{path}: not a readable MATLAB file: {exc}') from None
+    try:
+        import h5py
+    except ImportError:
+        raise SourceError(f'{path} is a MATLAB v7.3 file: pip install h5py') from None
+    out: dict[str, Any] = {}
+    with h5py.File(str(path), 'r') as handle:
+        for key, item in handle.items():
+            if isinstance(item, h5py.Dataset) and not key.startswith('#'):
+                # MATLAB writes arrays column-major: h5py sees them transposed.
+                out[key] = np.asarray(item[()]).T
+    return out
+
+
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
