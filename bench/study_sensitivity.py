@@ -1,7 +1,7 @@
 """Model items of the study checklist against the two uncertain parameters.
 
 The coupling stiffness and the mesh phase gamma between the idler's meshes are not given by
-the paper (model_spec 2.8, 3.3); this scan shows which checklist items each choice passes.
+the paper (docs/model.md, "Static transmission error" (mesh phase), 3.3); this scan shows which checklist items each choice passes.
 Prints the markdown rows of the sensitivity table in docs/study.md.
 
     .venv/bin/python bench/study_sensitivity.py        # about 2.5 min on 2 cores

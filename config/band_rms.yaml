@@ -1,4 +1,4 @@
-# band_rms: per-channel band RMS and A-weighted level (see README, "band_rms").
+# band_rms: per-channel band RMS and A-weighted level (see docs/nodes.md, "band_rms").
 /**/band_rms:
   ros__parameters:
     frame_duration_s: 0.16

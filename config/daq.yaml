@@ -1,4 +1,4 @@
-# daq: defaults of every parameter (README, "daq").
+# daq: defaults of every parameter (docs/nodes.md, "daq").
 /**/daq:
   ros__parameters:
     backend: file

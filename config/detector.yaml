@@ -1,4 +1,4 @@
-# detector: defaults of every parameter (README, "detector").
+# detector: defaults of every parameter (docs/nodes.md, "detector").
 /**/detector:
   ros__parameters:
     channel: accel_x

@@ -1,4 +1,4 @@
-# foxglove: defaults of every parameter (README, "foxglove").
+# foxglove: defaults of every parameter (docs/nodes.md, "foxglove").
 /**/foxglove:
   ros__parameters:
     host: 127.0.0.1

@@ -1,4 +1,4 @@
-# player: defaults of every parameter (README, "player").
+# player: defaults of every parameter (docs/nodes.md, "player").
 /**/player:
   ros__parameters:
     bag: bags/gerotor

@@ -1,4 +1,4 @@
-# recorder: defaults of every parameter (README, "recorder").
+# recorder: defaults of every parameter (docs/nodes.md, "recorder").
 /**/recorder:
   ros__parameters:
     output: bags/gerotor

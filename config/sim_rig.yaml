@@ -1,4 +1,4 @@
-# sim_rig: simulated pump + rig (README, "sim_rig"). Defaults of every parameter.
+# sim_rig: simulated pump + rig (docs/nodes.md, "sim_rig"). Defaults of every parameter.
 /**/sim_rig:
   ros__parameters:
     sample_rate_hz: 51200.0

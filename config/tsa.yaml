@@ -1,4 +1,4 @@
-# tsa: defaults of every parameter (README, "tsa").
+# tsa: defaults of every parameter (docs/nodes.md, "tsa").
 /**/tsa:
   ros__parameters:
     channels: [accel_x, accel_y, mic]

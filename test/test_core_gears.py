@@ -56,7 +56,7 @@ def test_hertz_stiffness_is_the_yang_sun_constant():
 
 
 def test_compliance_breakdown_at_mid_contact_matches_the_reference_prototype():
-    # model_spec 4.3: driver 0.214/0.793/0.025/2.296, driven 0.229/0.798/0.024/2.415 (1e-9 m/N).
+    # docs/model.md, "Mesh stiffness": driver 0.214/0.793/0.025/2.296, driven 0.229/0.798/0.024/2.415 (1e-9 m/N).
     geom = mesh_geometry(G1, G2)
     s = geom.contact_length_m / 2
     u1 = (geom.t1_a_m + s) / G1.base_radius_m
@@ -107,7 +107,7 @@ def test_rectangular_wave_series_matches_the_closed_form():
 
 
 def test_iso_1328_grade_7_tolerances_of_the_study_gears():
-    # model_spec 3.5 table (um) for m = 2, b = 12.
+    # docs/model.md, "Static transmission error" table (um) for m = 2, b = 12.
     expected = {
         72: dict(f_pt=11.2, F_p=36.4, F_alpha=14.2, f_f_alpha=11.0, f_H_alpha=9.0,
                  F_beta=14.5, f_i_prime=23.8, F_r=29.1),
@@ -144,7 +144,7 @@ def test_bad_gear_data_is_rejected_clearly(make, message):
 
 
 def test_idler_mesh_phase_of_the_150_degree_layout_and_its_sensitivity():
-    # model_spec 2.8: gamma = 0.387 for the section-3 gears at a 150 deg layout; one degree
+    # docs/model.md, "Static transmission error" (mesh phase): gamma = 0.387 for the section-3 gears at a 150 deg layout; one degree
     # of layout moves gamma by z2 / 360.
     gamma = idler_mesh_phase(G2, G3, math.radians(150.0))
     assert gamma == pytest.approx(0.387, abs=1e-3)

@@ -108,7 +108,7 @@ def test_quasi_static_drag_fluctuation_is_transmitted_with_the_dynamic_factor():
     w23 = sim.run(int(70 * 0.5) * int(FS / 70))['w23_n']  # whole pump cycles
     f_p = 70.0
     amplitude = harmonic_amplitudes(w23, FS, f_p, 1)[0]
-    # chi = 1 / (1 - (f_p / f_1)^2) with the first torsional mode f_1 = 617 Hz (model_spec 2.3).
+    # chi = 1 / (1 - (f_p / f_1)^2) with the first torsional mode f_1 = 617 Hz (docs/model.md, "Equations of motion").
     chi = 1 / (1 - (f_p / 617.0) ** 2)
     static = lam / 2 * params.drag_torque_nm / sim.train.base_radii[2]
     assert amplitude == pytest.approx(chi * static, rel=0.02)
@@ -199,7 +199,7 @@ def test_study_findings_at_the_speed_extremes():
     high = analyse_operating_point(params, 3000.0, Protocol(), train).summary
     assert low['mesh_frequency_hz'] == 420.0 and low['pump_frequency_hz'] == 70.0
     assert low['impact_regime'] == 'none' and low['contact_loss_ratio'] == 0.0
-    # Reference prototype of model_spec (Appendix A): 147 m/s^2 at 700 rpm (this model: 152).
+    # Reference prototype of the model reconstruction (its prototype results, docs/model.md): 147 m/s^2 at 700 rpm (this model: 152).
     assert low['acc_rms_m_s2'] == pytest.approx(147.0, rel=0.05)
     assert high['impact_regime'] == 'single_sided' and high['back_contact_ratio'] == 0.0
     assert high['acc_rms_m_s2'] > 10 * low['acc_rms_m_s2']

@@ -1,4 +1,4 @@
-"""The study checklist (model_spec.md section 7): 21 checks, each measured on model or rig runs.
+"""The study checklist (docs/study.md): 21 checks, each measured on model or rig runs.
 
 ``gerotor model checklist --out DIR`` runs what each item needs, prints one line per item
 (``ID PASS|FAIL measured expected``) and the score, and writes ``checklist.json``. The

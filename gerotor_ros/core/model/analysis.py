@@ -1,6 +1,6 @@
 """The study's analyses on the model: one operating point, and sweeps of speed, lambda, backlash.
 
-Protocol of the study (model_spec 3.6): simulate 500 mesh periods from static equilibrium and
+Protocol of the study (docs/model.md): simulate 500 mesh periods from static equilibrium and
 analyse the last 200 (the first 300 are discarded as transient).
 """
 
@@ -174,7 +174,7 @@ SPEED_FLUCTUATION_LAMBDAS = (0.0, 1.0, 2.0, 3.0, 4.0)
 def sweep_points(
     kind: str, base: ModelParams, quick: bool = False
 ) -> list[tuple[ModelParams, float]]:
-    """Return the (params, speed) grid of a sweep (model_spec 3.6 grids).
+    """Return the (params, speed) grid of a sweep (docs/model.md, "Solver and outputs" grids).
 
     ``speed``: 700-3000 rpm in 100 rpm steps at the base lambda; ``fluctuation``: lambda 0-6 at
     700 rpm; ``backlash``: half backlash 0.02-0.25 mm at 700 rpm for lambda 0, 2, 3, 4;

@@ -1,6 +1,6 @@
 """Spur gear geometry, mesh stiffness (potential-energy method) and ISO 1328-1 tolerances.
 
-Sources (model_spec.md, sections 3.2-3.5 and 4): involute geometry of standard full-depth
+Sources (docs/model.md, "Parameter set"): involute geometry of standard full-depth
 spur gears; tooth compliances as a variable-section cantilever (Yang & Lin 1987, Tian 2004,
 Chen & Shao 2011 root segment below the base circle); fillet-foundation compliance of Sainsot,
 Velex & Duverger (2004); Hertz contact of Yang & Sun (1985); ISO 1328-1:1995 tolerances.
@@ -240,7 +240,7 @@ def tooth_compliance(gear: Gear, roll: FloatArray, material: Material) -> ToothC
         Roll parameter u = tan(alpha_c) of each contact point (distance from the base-circle
         tangent point along the line of action divided by r_b).
     material : Material
-        E and nu; plane stress (E) is used for the beam terms (b/m = 6, see model_spec 4.3).
+        E and nu; plane stress (E) is used for the beam terms (b/m = 6, see docs/model.md).
     """
     e, nu = material.e_pa, material.poisson
     g = e / (2 * (1 + nu))
@@ -445,7 +445,7 @@ def iso1328_tolerances_um(
 
 
 def idler_mesh_phase(idler: Gear, output_gear: Gear, layout_angle_rad: float) -> float:
-    """Return gamma, the mesh-cycle offset of mesh 2-3 against mesh 1-2 (model_spec 2.8).
+    """Return gamma, the mesh-cycle offset of mesh 2-3 against mesh 1-2 (docs/model.md).
 
     gamma = frac{ z2 (psi + 2 alpha_w + 2 alpha2) / (2 pi) - (d_A12 + d_B23) / p_b }, with psi
     the angle at the idler centre from O2->O3 to O2->O1 (counter-clockwise idler), alpha2 the

@@ -1,4 +1,4 @@
-"""Parameters of the idle-gear-set model: one spec per parameter (model_spec.md section 3)."""
+"""Parameters of the idle-gear-set model: one spec per parameter (docs/model.md, "Parameter set")."""
 
 from __future__ import annotations
 

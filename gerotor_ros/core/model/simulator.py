@@ -1,6 +1,6 @@
 """Streaming simulator of the torsional model (input gear -> idle gear -> output gear, gerotor).
 
-Five inertias in series (model_spec.md 2.3): motor J_m - input shaft (k_s1, c_s1) - input gear
+Five inertias in series (docs/model.md): motor J_m - input shaft (k_s1, c_s1) - input gear
 J1 - mesh 1-2 - idler J2 - mesh 2-3 - output gear J3 - pump shaft (k_s3, c_s3) - rotor set J_p.
 Meshes have time-varying stiffness evaluated at the actual gear angles, a backlash dead zone,
 viscous damping (optionally gated by contact) and a static transmission error from the ISO
@@ -84,7 +84,7 @@ def kernel_tables(train: GearTrain) -> FloatArray:
 
 
 def static_equilibrium(train: GearTrain) -> FloatArray:
-    """Return the state of static equilibrium at t = 0 (model_spec 3.6).
+    """Return the state of static equilibrium at t = 0 (docs/model.md, "Solver and outputs").
 
     Both meshes carry W = T_d0 / r_b3 in drive-side contact (delta = b + W/k_mean + e(0)),
     the shafts are twisted by their torques, all rates follow the reference speed.
@@ -133,7 +133,7 @@ class Simulator:
     sample_rate_hz : float
         Output sample rate (Hz); the integration step is 1 / (substeps * sample_rate_hz).
     substeps : int
-        RK4 steps per output sample (4 recommended at 51.2 kHz, model_spec 5.3).
+        RK4 steps per output sample (4 recommended at 51.2 kHz, docs/model.md).
     train : GearTrain, optional
         Prebuilt derived quantities (saves the stiffness computation in sweeps).
 

@@ -83,7 +83,7 @@ def _modulation_tables(
 
     A = 1 + depth * w(theta): w = cos(theta) for ``width_teeth`` = 0, else a periodic
     Gaussian of that full width at half maximum (in teeth) centred at theta = 0, a local
-    error zone such as a damaged or badly cut group of teeth (model_spec 3.5). Derivatives
+    error zone such as a damaged or badly cut group of teeth (docs/model.md). Derivatives
     by FFT: exact for the sampled periodic table.
     """
     theta = _TWO_PI * np.arange(TABLE_POINTS) / TABLE_POINTS
@@ -132,7 +132,7 @@ def build_gear_train(params: ModelParams, stiffness_points: int = 1024) -> GearT
         _pe_stiffness(g2, g3, material, stiffness_points),
     )
     if p.stiffness_model == 'rectangular':
-        # Same mean, single-pair and double-pair levels as the PE curve (model_spec 4.2).
+        # Same mean, single-pair and double-pair levels as the PE curve (docs/model.md).
         curves = tuple(
             rectangular_mesh_stiffness(
                 float(np.min(c.stiffness_n_m)),
@@ -167,7 +167,7 @@ def build_gear_train(params: ModelParams, stiffness_points: int = 1024) -> GearT
         * math.sqrt(p.pump_shaft_stiffness_nm_rad * j3 * jp / (j3 + jp))
     )
 
-    # STE (model_spec 3.5): pair peak-to-peak from the tooth-to-tooth tolerances of both gears,
+    # STE (docs/model.md): pair peak-to-peak from the tooth-to-tooth tolerances of both gears,
     # split over the mesh harmonics by ste_weights, sum of amplitudes = E_pp / 2.
     tol = [
         iso1328_tolerances_um(

@@ -1,4 +1,4 @@
-"""DAQ-like sensor signals from the model (model_spec 5.5).
+"""DAQ-like sensor signals from the model (docs/model.md, "From the model to a rig signal").
 
 Housing accelerometers, microphone, tach and encoder, with anti-alias filtering and
 decimation to the DAQ rate.

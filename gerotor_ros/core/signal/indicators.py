@@ -90,7 +90,7 @@ class Na4:
 
 
 def harmonic_ratios(amplitudes: FloatArray) -> tuple[float, float]:
-    """Return HR2 = A2/A1 and HR3 = A3/A1 of mesh-harmonic amplitudes (model_spec 6.6)."""
+    """Return HR2 = A2/A1 and HR3 = A3/A1 of mesh-harmonic amplitudes (docs/model.md)."""
     if amplitudes.size < 3 or amplitudes[0] == 0:
         raise SignalError('harmonic ratios need three mesh harmonics with A1 > 0')
     return float(amplitudes[1] / amplitudes[0]), float(amplitudes[2] / amplitudes[0])

@@ -1,6 +1,6 @@
 """Speed and angle: tach pulse detection, angle-time model, angle-domain resampling.
 
-Computed order tracking (Fyfe & Munck 1997, model_spec 6.1): pulse times from a Schmitt
+Computed order tracking (Fyfe & Munck 1997, docs/model.md): pulse times from a Schmitt
 trigger with sub-sample interpolation, a monotone piecewise-cubic (PCHIP) model of time as a
 function of the input-shaft angle, and resampling of the (anti-alias filtered) signal at equal
 angle increments of any shaft of the train through the gear ratios.

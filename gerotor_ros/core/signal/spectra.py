@@ -142,7 +142,7 @@ def line_to_floor(freqs: FloatArray, spec: FloatArray, f_line: float, harmonics:
                   floor_band_hz: tuple[float, float] = (10.0, 500.0)) -> float:  # fmt: skip
     """Return sum_k E(k f_line) / median(E over floor_band) (dimensionless).
 
-    E(f) is the largest bin within one bin of f. Used for CI_hf (model_spec 6.6): envelope
+    E(f) is the largest bin within one bin of f. Used for CI_hf (docs/model.md): envelope
     lines at the pump chamber frequency against the envelope spectrum's floor.
     """
     df = freqs[1] - freqs[0]

@@ -1,6 +1,6 @@
 """Time-synchronous averaging per shaft and the signals gear metrics use.
 
-TSA (Braun 1975; McFadden 1987, model_spec 6.2): the mean of N angle-resampled revolutions.
+TSA (Braun 1975; McFadden 1987, docs/model.md): the mean of N angle-resampled revolutions.
 Components synchronous with the shaft pass unchanged; a component at order o is multiplied by
 the comb response H(o) = sin(pi N o) / (N sin(pi o)) (phase aside); incoherent noise falls as
 1/sqrt(N).
