@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
+from gerotor_ros.core.errors import ParameterError
 from gerotor_ros.core.monitoring.alarm_processor import AlarmProcessor
 from gerotor_ros.core.monitoring.alarms import Level
 from gerotor_ros.core.monitoring.band_processor import BandProcessor
@@ -307,3 +310,40 @@ def test_stream_descriptions_are_checked_as_a_whole():
     seq = BlockSequencer()
     (rejected,) = seq.add_info_json(json.dumps({**good, 'sample_rate_hz': 1e-300}))
     assert rejected.kind == 'bad daq/info' and seq.info is None
+
+
+def test_typed_settings_have_one_field_per_spec_parameter_and_read_the_values():
+    """The typed settings are checked against the specs, not kept in step by hand."""
+    import dataclasses
+
+    from gerotor_ros.core.monitoring.config import (
+        BAND_RMS_SPECS,
+        DETECTOR_SPECS,
+        RULES,
+        TSA_SPECS,
+        BandSettings,
+        DetectorSettings,
+        TsaSettings,
+    )
+
+    def fields(cls):
+        return {f.name for f in dataclasses.fields(cls)}
+
+    assert fields(TsaSettings) == set(TSA_SPECS.names())
+    assert fields(BandSettings) == set(BAND_RMS_SPECS.names())
+    own = {n for n in DETECTOR_SPECS.names() if '.' not in n}
+    assert fields(DetectorSettings) == own | {'rules'}
+    assert {n.split('.')[0] for n in DETECTOR_SPECS.names() if '.' in n} == set(RULES)
+
+    tsa = TsaSettings.of(node_params('tsa') | {'speed_rpm': 1500.0, 'channels': ['mic']})
+    assert tsa.speed_rpm == 1500.0 and tsa.channels == ('mic',) and tsa.teeth == (36, 31, 24)
+    assert TsaSettings.of(tsa) is tsa
+    band = BandSettings.of({'band_split_hz': 2500.0})
+    assert band.band_split_hz == 2500.0 and band.extra_bands_hz == (3000.0, 8000.0)
+    detector = DetectorSettings.of({'cavitation.alert': 0.1, 'max_sound_pa': 100.0})
+    assert detector.rules['cavitation'].alert == 0.1
+    assert detector.max_level('Pa') == 100.0 and detector.max_level('V') == math.inf
+    with pytest.raises(ParameterError, match='band_split_hz'):
+        BandSettings.of({'band_split_hz': -1.0})
+    with pytest.raises(ParameterError, match='cavitation'):
+        DetectorSettings.of({'cavitation.alert': 0.5, 'cavitation.danger': 0.2})

@@ -8,16 +8,22 @@ shell's code for an interrupted program. :func:`gerotor_ros.ros.node.run_nodes` 
 Python's handler back before rclpy installs its own.
 """
 
+import os
 import signal
 import sys
-from pathlib import Path
 
-# ROS-free: loads no rclpy (the handler must be in place before that starts loading).
-from gerotor_ros.executables import NAMES as EXECUTABLES
-from gerotor_ros.ros.runtime import interrupted_while_loading
+from gerotor_ros import interrupted_while_loading
 
-# Only in a node's own process (not when a test or a tool imports a node module).
-if Path(sys.argv[0]).stem in EXECUTABLES and signal.getsignal(signal.SIGINT) is (
-    signal.default_int_handler
-):
-    signal.signal(signal.SIGINT, interrupted_while_loading)
+# At once, before anything else loads (even the list of executables takes milliseconds).
+_FRESH = signal.getsignal(signal.SIGINT) is signal.default_int_handler
+try:
+    if _FRESH:
+        signal.signal(signal.SIGINT, interrupted_while_loading)
+except ValueError:  # imported outside the main thread: not a node's own process
+    _FRESH = False
+
+from gerotor_ros.executables import NAMES as EXECUTABLES  # noqa: E402
+
+# Only a node's own process keeps it (not a test or a tool that imports a node module).
+if _FRESH and os.path.splitext(os.path.basename(sys.argv[0]))[0] not in EXECUTABLES:
+    signal.signal(signal.SIGINT, signal.default_int_handler)

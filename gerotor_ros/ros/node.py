@@ -13,6 +13,7 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 
+from gerotor_ros import interrupted_while_loading
 from gerotor_ros.core.errors import GerotorError, ParameterError
 from gerotor_ros.core.params import ParamSet
 from gerotor_ros.ros import qos
@@ -23,7 +24,6 @@ from gerotor_ros.ros.messages import (
     diagnostic_status,
 )
 from gerotor_ros.ros.params import HOSTED_NAMES, check_params_files, declare_params
-from gerotor_ros.ros.runtime import interrupted_while_loading
 from gerotor_ros.specs import check_together
 
 try:

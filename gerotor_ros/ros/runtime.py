@@ -12,7 +12,6 @@ import os
 import sys
 import warnings
 from pathlib import Path
-from types import FrameType
 
 FAST_DISCOVERY_PROFILE = Path(__file__).with_name('fastdds_fast_discovery.xml')
 """Fast DDS profile with short announcement periods (used by tests and ``gerotor up``)."""
@@ -34,13 +33,3 @@ def prepare_environment() -> None:
     warnings.filterwarnings('ignore', category=DeprecationWarning, module='lark.*')
     warnings.filterwarnings('ignore', message=".*module 'sre_parse' is deprecated")
     warnings.filterwarnings('ignore', message=".*module 'sre_constants' is deprecated")
-
-
-def interrupted_while_loading(signum: int, frame: FrameType | None) -> None:
-    """Exit at once with 128 + ``signum``: a node executable's SIGINT handler until it runs.
-
-    Installed by :mod:`gerotor_ros.nodes` before rclpy loads;
-    :func:`gerotor_ros.ros.node.run_nodes` recognises it and puts Python's handler back.
-    This module imports nothing of ROS, so installing it stays cheap.
-    """
-    os._exit(128 + signum)

@@ -27,19 +27,10 @@ from gerotor_ros.core.monitoring.alarms import (
     block_sensor_stats,
 )
 from gerotor_ros.core.monitoring.baseline import load_baseline
-from gerotor_ros.core.monitoring.config import RULES, rule_config
+from gerotor_ros.core.monitoring.config import DetectorSettings
 from gerotor_ros.core.stream import StreamInfo
 
 Params = Mapping[str, Any]
-
-
-def max_level(params: Params, unit: str) -> float:
-    """Return the largest physically possible value of a channel in ``unit``."""
-    if unit == 'm/s^2':
-        return float(params['max_accel_m_s2'])
-    if unit == 'Pa':
-        return float(params['max_sound_pa'])
-    return math.inf
 
 
 @dataclass(frozen=True)
@@ -57,28 +48,28 @@ class AlarmProcessor:
 
     Parameters
     ----------
-    params : mapping
-        Validated ``detector`` parameters.
+    params : mapping or DetectorSettings
+        ``detector`` parameters (validated again).
     info : StreamInfo, optional
         The stream description (see :meth:`set_stream`); the rules need none.
     """
 
-    def __init__(self, params: Params, info: StreamInfo | None = None) -> None:
-        self.params = params
-        self.channel: str = params['channel']
-        self.rules = {r: AlarmRule(rule_config(r, dict(params))) for r in RULES}
-        if params.get('baseline_file'):
-            baseline = load_baseline(params['baseline_file'])
+    def __init__(self, params: Params | DetectorSettings, info: StreamInfo | None = None) -> None:
+        self.settings = settings = DetectorSettings.of(params)
+        self.channel: str = settings.channel
+        self.rules = {r: AlarmRule(config) for r, config in settings.rules.items()}
+        if settings.baseline_file:
+            baseline = load_baseline(settings.baseline_file)
             if baseline.channel != self.channel:
                 raise ParameterError(
-                    f'baseline file {params["baseline_file"]} was learned on channel '
+                    f'baseline file {settings.baseline_file} was learned on channel '
                     f'{baseline.channel!r}, the detector watches {self.channel!r}'
                 )
             for rule in self.rules.values():
                 levels = baseline.levels.get(rule.config.indicator)
                 if levels is None:
                     raise ParameterError(
-                        f'baseline file {params["baseline_file"]} has no indicator '
+                        f'baseline file {settings.baseline_file} has no indicator '
                         f'{rule.config.indicator!r}'
                     )
                 if rule.config.baseline_bin_rpm != baseline.bin_rpm:
@@ -97,17 +88,17 @@ class AlarmProcessor:
 
     def set_stream(self, info: StreamInfo) -> None:
         """Check the channels of a (new) stream segment; the rules keep their state."""
-        p = self.params
+        p = self.settings
         self.sensors = {
             c.name: SensorCheck(
                 c.name,
-                p['flat_threshold'],
-                p['clip_level'],
-                blocks_to_fault=p['fault_blocks'],
-                flat_ratio=p['flat_ratio'],
-                stuck_fraction=p['stuck_fraction'],
-                max_level=max_level(p, c.unit),
-                spike_blocks=p['spike_blocks'],
+                p.flat_threshold,
+                p.clip_level,
+                blocks_to_fault=p.fault_blocks,
+                flat_ratio=p.flat_ratio,
+                stuck_fraction=p.stuck_fraction,
+                max_level=p.max_level(c.unit),
+                spike_blocks=p.spike_blocks,
             )
             for c in info.channels
             if c.name != 'tach'
@@ -174,7 +165,7 @@ class AlarmProcessor:
         if blocks * block_size != columns.shape[0]:
             raise ValueError(f'{columns.shape[0]} samples are not whole blocks of {block_size}')
         shaped = columns.reshape(blocks, block_size, len(self._columns))
-        ptp, clipped, stuck, peak, spikes = block_sensor_stats(shaped, self.params['clip_level'])
+        ptp, clipped, stuck, peak, spikes = block_sensor_stats(shaped, self.settings.clip_level)
         changes = []
         checks = list(self.sensors.items())
         for b in range(blocks):

@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from gerotor_ros.core.monitoring.config import BandSettings
 from gerotor_ros.core.monitoring.sequencer import Gap
 from gerotor_ros.core.params import split_list
 from gerotor_ros.core.signal.bands import Band, BandRmsTracker
@@ -26,11 +27,12 @@ from gerotor_ros.core.stream import StreamInfo
 Params = Mapping[str, Any]
 
 
-def band_list(params: Params) -> list[Band]:
+def band_list(params: Params | BandSettings) -> list[Band]:
     """Return the bands of validated ``band_rms`` parameters (rms1, rms2, extra bands)."""
-    split = params['band_split_hz']
+    settings = BandSettings.of(params)
+    split = settings.band_split_hz
     bands = [Band('rms1', 0.0, split), Band('rms2', split, math.inf)]
-    for low, high in split_list(params['extra_bands_hz'], 2, 'extra_bands_hz'):
+    for low, high in split_list(list(settings.extra_bands_hz), 2, 'extra_bands_hz'):
         bands.append(Band(f'band_{low:g}_{high:g}', low, high))
     return bands
 
@@ -63,7 +65,7 @@ class BandProcessor:
 
     Parameters
     ----------
-    params : mapping
+    params : mapping or settings
         Validated ``band_rms`` parameters.
     info : StreamInfo
         The segment's stream description.
@@ -72,12 +74,16 @@ class BandProcessor:
     """
 
     def __init__(
-        self, params: Params, info: StreamInfo, channels: Sequence[str] | None = None
+        self,
+        params: Params | BandSettings,
+        info: StreamInfo,
+        channels: Sequence[str] | None = None,
     ) -> None:
+        settings = BandSettings.of(params)
         fs = info.sample_rate_hz
-        self.frame = max(2, round(params['frame_duration_s'] * fs))
-        self.hop = min(self.frame, max(1, round(params['update_period_s'] * fs)))
-        self.bands = band_list(params)
+        self.frame = max(2, round(settings.frame_duration_s * fs))
+        self.hop = min(self.frame, max(1, round(settings.update_period_s * fs)))
+        self.bands = band_list(settings)
         self.groups: list[tuple[BandRmsTracker, list[str], list[int]]] = []
         self.units = {c.name: c.unit for c in info.channels}
         self._keys: dict[str, list[str]] = {}
@@ -85,15 +91,15 @@ class BandProcessor:
             members = [
                 (column, channel.name)
                 for column, channel in enumerate(info.channels)
-                if channel.name not in params['exclude_channels']
+                if channel.name not in settings.exclude_channels
                 and (channels is None or channel.name in channels)
-                and (channel.name in params['a_weighted_channels']) == weighted
+                and (channel.name in settings.a_weighted_channels) == weighted
             ]
             if not members:
                 continue
             tracker = BandRmsTracker(
                 fs, len(members), self.frame, self.hop, self.bands,
-                window=params['window'], a_weighted=weighted,
+                window=settings.window, a_weighted=weighted,
             )  # fmt: skip
             self.groups.append((tracker, [n for _, n in members], [i for i, _ in members]))
             keys = ['rms_overall', *(b.name for b in self.bands), *(['dba'] if weighted else [])]

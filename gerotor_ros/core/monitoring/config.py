@@ -10,9 +10,11 @@ validates ``--params-file`` YAML against them.
 
 from __future__ import annotations
 
+import dataclasses
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, TypeVar
 
 from gerotor_ros.core.monitoring.alarms import RuleConfig
 from gerotor_ros.core.params import ParamSet, ParamSpec
@@ -116,19 +118,20 @@ TSA_SPECS = ParamSet(
 )  # fmt: skip
 
 
-def monitor_config(values: dict[str, Any], info: StreamInfo) -> MonitorConfig:
-    """Return the MonitorConfig of validated ``tsa`` parameters (``daq/info`` teeth win)."""
-    teeth = info.extra.get('gear_teeth', values['teeth'])
+def monitor_config(values: Mapping[str, Any] | TsaSettings, info: StreamInfo) -> MonitorConfig:
+    """Return the MonitorConfig of ``tsa`` parameters (``daq/info`` teeth win)."""
+    s = TsaSettings.of(values)
+    teeth = info.extra.get('gear_teeth', s.teeth)
     return MonitorConfig(
         teeth=(int(teeth[0]), int(teeth[1]), int(teeth[2])),
-        rotor_lobes=int(info.extra.get('rotor_lobes', values['rotor_lobes'])),
-        samples_per_rev=values['samples_per_rev'],
-        tsa_revs=values['tsa_revs'],
-        tsa_mode=values['tsa_mode'],
-        min_speed_rpm=values['min_speed_rpm'],
-        frame_s=values['frame_s'],
-        mesh_high_hz=values['mesh_high_hz'],
-        sidebands=values['sidebands'],
+        rotor_lobes=int(info.extra.get('rotor_lobes', s.rotor_lobes)),
+        samples_per_rev=s.samples_per_rev,
+        tsa_revs=s.tsa_revs,
+        tsa_mode=s.tsa_mode,
+        min_speed_rpm=s.min_speed_rpm,
+        frame_s=s.frame_s,
+        mesh_high_hz=s.mesh_high_hz,
+        sidebands=s.sidebands,
     )
 
 
@@ -289,3 +292,110 @@ class MonitoringParams:
         detector = DETECTOR_SPECS.validate({**self.detector, **values})
         check_detector(detector)
         return MonitoringParams(self.tsa, self.band_rms, detector)
+
+
+# ------------------------------------------------------------- typed settings of a monitor
+
+_S = TypeVar('_S')
+
+
+def _typed(cls: type[_S], specs: ParamSet, values: Mapping[str, Any] | _S) -> _S:
+    """Return ``cls`` built from validated parameter values (lists become tuples)."""
+    if isinstance(values, cls):
+        return values
+    assert isinstance(values, Mapping)
+    names = {f.name for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
+    checked = specs.validate({k: v for k, v in values.items() if k in specs.names()})
+    kwargs = {k: tuple(v) if isinstance(v, list) else v for k, v in checked.items() if k in names}
+    return cls(**kwargs)
+
+
+@dataclass(frozen=True)
+class TsaSettings:
+    """The tsa monitor's parameters, typed (one field per name of :data:`TSA_SPECS`).
+
+    Build with :meth:`of` from validated values; units and meanings are the spec's
+    (``gerotor params tsa``).
+    """
+
+    channels: tuple[str, ...]
+    angle_source: str
+    speed_rpm: float
+    tacholess_order: float
+    max_speed_rpm: float
+    tach_channel: str
+    pulses_per_rev: int
+    tach_low_v: float
+    tach_high_v: float
+    teeth: tuple[int, ...]
+    rotor_lobes: int
+    samples_per_rev: int
+    tsa_revs: int
+    tsa_mode: str
+    min_speed_rpm: float
+    frame_s: float
+    mesh_high_hz: float
+    sidebands: int
+    publish_waveforms: bool
+
+    @classmethod
+    def of(cls, values: Mapping[str, Any] | TsaSettings) -> TsaSettings:
+        """Return the settings of ``tsa`` parameter values (validated again)."""
+        return _typed(cls, TSA_SPECS, values)
+
+
+@dataclass(frozen=True)
+class BandSettings:
+    """The band_rms monitor's parameters, typed (one field per name of :data:`BAND_RMS_SPECS`)."""
+
+    frame_duration_s: float
+    update_period_s: float
+    band_split_hz: float
+    extra_bands_hz: tuple[float, ...]
+    window: str
+    a_weighted_channels: tuple[str, ...]
+    exclude_channels: tuple[str, ...]
+
+    @classmethod
+    def of(cls, values: Mapping[str, Any] | BandSettings) -> BandSettings:
+        """Return the settings of ``band_rms`` parameter values (validated again)."""
+        return _typed(cls, BAND_RMS_SPECS, values)
+
+
+@dataclass(frozen=True)
+class DetectorSettings:
+    """The detector's parameters, typed: its own, then one RuleConfig per rule.
+
+    One field per name of :data:`DETECTOR_SPECS` outside the rules' sections; the rules'
+    ``<rule>.<key>`` parameters are ``rules[rule]``.
+    """
+
+    channel: str
+    stale_after_s: float
+    flat_threshold: float
+    clip_level: float
+    fault_blocks: int
+    baseline_file: str
+    flat_ratio: float
+    stuck_fraction: float
+    spike_blocks: int
+    max_accel_m_s2: float
+    max_sound_pa: float
+    rules: dict[str, RuleConfig] = field(default_factory=dict)
+
+    @classmethod
+    def of(cls, values: Mapping[str, Any] | DetectorSettings) -> DetectorSettings:
+        """Return the settings of ``detector`` parameter values (validated and cross-checked)."""
+        if isinstance(values, DetectorSettings):
+            return values
+        checked = DETECTOR_SPECS.validate(dict(values))
+        own = _typed(cls, DETECTOR_SPECS, {k: v for k, v in checked.items() if '.' not in k})
+        return dataclasses.replace(own, rules={r: rule_config(r, checked) for r in RULES})
+
+    def max_level(self, unit: str) -> float:
+        """Return the largest physically possible value of a channel in ``unit``."""
+        if unit == 'm/s^2':
+            return self.max_accel_m_s2
+        if unit == 'Pa':
+            return self.max_sound_pa
+        return math.inf

@@ -19,7 +19,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from gerotor_ros.core.errors import SignalError
-from gerotor_ros.core.monitoring.config import monitor_config
+from gerotor_ros.core.monitoring.config import TsaSettings, monitor_config
 from gerotor_ros.core.monitoring.sequencer import Gap
 from gerotor_ros.core.stream import StreamInfo
 
@@ -52,7 +52,7 @@ class TsaProcessor:
 
     Parameters
     ----------
-    params : mapping
+    params : mapping or settings
         Validated ``tsa`` parameters.
     info : StreamInfo
         The segment's stream description.
@@ -63,28 +63,28 @@ class TsaProcessor:
 
     def __init__(
         self,
-        params: Params,
+        params: Params | TsaSettings,
         info: StreamInfo,
         channels: Sequence[str] | None = None,
         encoder_available: bool = False,
     ) -> None:
-        self.params = params
+        self.settings = settings = TsaSettings.of(params)
         self.info = info
         self.fs = info.sample_rate_hz
-        self.config = monitor_config(dict(params), info)
+        self.config = monitor_config(settings, info)
         self.columns = {name: i for i, name in enumerate(info.channel_names)}
-        wanted = [n for n in params['channels'] if n in self.columns]
+        wanted = [n for n in settings.channels if n in self.columns]
         self.channels = [n for n in wanted if channels is None or n in channels]
         self.problems: list[str] = []
-        self.source = resolve_angle_source(params, info, encoder_available)
+        self.source = resolve_angle_source(settings, info, encoder_available)
         self._tach_column: int | None = None
         self._line_column: int | None = None
         if self.source == 'tach':
-            if params['tach_channel'] in self.columns:
-                self._tach_column = self.columns[params['tach_channel']]
+            if settings.tach_channel in self.columns:
+                self._tach_column = self.columns[settings.tach_channel]
             else:
                 self.problems.append(
-                    f'no tach channel {params["tach_channel"]!r} in daq/info '
+                    f'no tach channel {settings.tach_channel!r} in daq/info '
                     f'{info.channel_names}: no shaft speed'
                 )
         elif self.source == 'tacholess':
@@ -95,7 +95,7 @@ class TsaProcessor:
                 self.line_channel = wanted[0]
             else:
                 self.problems.append('no monitored channel to track the shaft speed on')
-        elif self.source == 'constant' and not params['speed_rpm'] > 0:
+        elif self.source == 'constant' and not settings.speed_rpm > 0:
             self.problems.append(
                 'angle_source constant needs speed_rpm > 0: no shaft speed '
                 '(gerotor replay --speed-rpm, or the tsa parameter speed_rpm)'
@@ -108,33 +108,33 @@ class TsaProcessor:
         from gerotor_ros.core.monitoring.chain import AngleSource, ChannelMonitor
         from gerotor_ros.core.signal.tacholess import TachlessTracker
 
-        p = self.params
+        p = self.settings
         self.angle: AngleSource = AngleSource(
-            self.fs, p['pulses_per_rev'], low_v=p['tach_low_v'], high_v=p['tach_high_v']
+            self.fs, p.pulses_per_rev, low_v=p.tach_low_v, high_v=p.tach_high_v
         )
         self.monitors: dict[str, ChannelMonitor] = {
             n: ChannelMonitor(self.fs, self.config, self.angle) for n in self.channels
         }
         self.tracker: TachlessTracker | None = None
         if self._line_column is not None:
-            order = p['tacholess_order'] or float(self.config.teeth[0])
-            self.tracker = TachlessTracker(self.fs, order, p['min_speed_rpm'], p['max_speed_rpm'])
+            order = p.tacholess_order or float(self.config.teeth[0])
+            self.tracker = TachlessTracker(self.fs, order, p.min_speed_rpm, p.max_speed_rpm)
         self._samples = 0  # samples since the (re)start, for the constant-speed knots
-        if self.source == 'constant' and p['speed_rpm'] > 0:
+        if self.source == 'constant' and p.speed_rpm > 0:
             self.angle.add_encoder(np.array([0.0]), np.array([0.0]))
 
     def angle_quality(self) -> dict[str, Any]:
         """Return where the angle comes from and how well it is known (for reports)."""
         quality: dict[str, Any] = {'source': self.source}
         if self.source == 'tach':
-            quality['channel'] = self.params['tach_channel']
+            quality['channel'] = self.settings.tach_channel
             quality['pulses'] = self.angle.pulses
         if self.tracker is not None:
             quality['channel'] = self.line_channel
             quality['order'] = self.tracker.order
             quality['tracked_fraction'] = self.tracker.tracked_fraction
         if self.source == 'constant':
-            quality['speed_rpm'] = self.params['speed_rpm']
+            quality['speed_rpm'] = self.settings.speed_rpm
         return quality
 
     @property
@@ -189,7 +189,7 @@ class TsaProcessor:
             :meth:`restart` and go on.
         """
         angle_channel = (
-            self.params['tach_channel'] if self._tach_column is not None
+            self.settings.tach_channel if self._tach_column is not None
             else self.line_channel if self._line_column is not None else None
         )  # fmt: skip
         if angle_channel is not None and angle_channel in invalid:
@@ -208,11 +208,11 @@ class TsaProcessor:
             t, theta = self.tracker.add(data[:, self._line_column])
             if t.size:
                 self.angle.add_encoder(t, theta)
-        elif self.source == 'constant' and self.params['speed_rpm'] > 0:
+        elif self.source == 'constant' and self.settings.speed_rpm > 0:
             self._samples += data.shape[0]
             t_end = self._samples / self.fs
             self.angle.add_encoder(
-                np.array([t_end]), np.array([2 * math.pi * self.params['speed_rpm'] / 60 * t_end])
+                np.array([t_end]), np.array([2 * math.pi * self.settings.speed_rpm / 60 * t_end])
             )
         frames: list[FrameOutput] = []
         records: list[TsaOutput] = []
@@ -233,19 +233,22 @@ class TsaProcessor:
         return bool(self.angle.clock.t.size >= 2)
 
 
-def resolve_angle_source(params: Params, info: StreamInfo, encoder_available: bool) -> str:
+def resolve_angle_source(
+    params: Params | TsaSettings, info: StreamInfo, encoder_available: bool
+) -> str:
     """Return the angle source in force (``auto``: the first that the stream offers).
 
     The order for ``auto``: the tach channel, encoder readings, a given constant
     ``speed_rpm``, the tacholess estimate from the vibration.
     """
-    source = str(params['angle_source'])
+    settings = TsaSettings.of(params)
+    source = settings.angle_source
     if source != 'auto':
         return source
-    if params['tach_channel'] in info.channel_names:
+    if settings.tach_channel in info.channel_names:
         return 'tach'
     if encoder_available:
         return 'encoder'
-    if params['speed_rpm'] > 0:
+    if settings.speed_rpm > 0:
         return 'constant'
     return 'tacholess'
