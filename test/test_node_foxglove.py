@@ -58,7 +58,8 @@ class FoxgloveClient:
     def subscribe(self, topics: list[str]) -> None:
         subs = [{'id': k, 'channelId': self.channels[t]['id']} for k, t in enumerate(topics)]
         self.topics = dict(enumerate(topics))
-        self.ws.send(json.dumps({'op': 'subscribe', 'subscriptions': subs}))
+        self._subscription = json.dumps({'op': 'subscribe', 'subscriptions': subs})
+        self.ws.send(self._subscription)
 
     def receive(self, timeout: float = 30) -> tuple[str, dict]:
         deadline = time.monotonic() + timeout
@@ -67,6 +68,12 @@ class FoxgloveClient:
             if isinstance(msg, bytes) and msg[0] == 1:  # message data
                 sub, _ = struct.unpack_from('<IQ', msg, 1)
                 return self.topics[sub], json.loads(msg[13:])
+            if isinstance(msg, str) and 'unknown channel' in msg.lower():
+                # foxglove-sdk advertises a channel a moment before a subscription to it is
+                # accepted; a viewer that subscribed in that moment asks again, as the
+                # Foxglove app does (docs/limitations.md).
+                time.sleep(0.1)
+                self.ws.send(self._subscription)
         raise TimeoutError('no message data')
 
 
