@@ -182,6 +182,8 @@ def _cmd_bag_import(args: argparse.Namespace) -> int:
         storage=args.storage,
     )
     speed = f', {summary.encoder_readings} encoder readings' if summary.encoder_readings else ''
+    for note in summary.notes:
+        print(f'gerotor: warning: {note}', file=sys.stderr)
     print(
         f'bag: {summary.bag} ({summary.seconds:.2f} s at {summary.sample_rate_hz:g} Hz, '
         f'{summary.blocks} blocks of {", ".join(summary.channels)}{speed})'
@@ -242,7 +244,8 @@ def _cmd_replay(args: argparse.Namespace) -> int:
             f'[{ff["low"]:.2f}, {ff["high"]:.2f}], critical {critical}, margin '
             f'{margin["estimate"]}, impacts predicted: {diagnosis["impact_regime_predicted"]}'
         )
-    print(f'report: {page} (+ report.json, spectra.png, tsa.png, timeline.png)')
+    written = sorted(f.name for f in page.parent.iterdir() if f.suffix in ('.json', '.png'))
+    print(f'report: {page} (+ {", ".join(written)})')
     return 0
 
 
@@ -325,11 +328,11 @@ def _writable_dir(out: Path) -> bool:
 
 def _cmd_baseline(args: argparse.Namespace) -> int:
     from gerotor_ros.bag.replay import replay_bag
-    from gerotor_ros.core.monitoring.baseline import BaselineLearner
+    from gerotor_ros.core.monitoring.baseline import MIN_FRAMES, BaselineLearner
 
     params = monitoring_params(args.params_file or [])
     channel = params.detector['channel']
-    learner = BaselineLearner(channel, args.bin_rpm)
+    learner = BaselineLearner(channel, args.bin_rpm)  # ParameterError: exit 2
     out = Path(args.out)
     if out.is_dir():
         print(f'gerotor: error: --out {out} is a directory', file=sys.stderr)
@@ -348,12 +351,25 @@ def _cmd_baseline(args: argparse.Namespace) -> int:
             f'gerotor: error: no frame of {channel} with a speed in {args.bags}', file=sys.stderr
         )
         return 2
+    document = learner.document()
+    indicators = document['indicators']
+    if not indicators:
+        print(
+            f'gerotor: error: no speed bin of {args.bin_rpm:g} rpm holds {MIN_FRAMES} frames of '
+            f'{channel} (about {MIN_FRAMES * params.tsa["frame_s"]:.1f} s of healthy data at '
+            'one speed): record longer, or widen --bin-rpm',
+            file=sys.stderr,
+        )
+        return 2
     learner.write(out)
-    speeds = sorted({k for bins in learner.stats.values() for k in bins})
+    speeds = sorted({round(r['rpm_low'] / args.bin_rpm) for rows in indicators.values()
+                     for r in rows})  # fmt: skip
+    left_out = sorted(set(learner.stats) - set(indicators))
+    note = f'; left out for too little data: {", ".join(left_out)}' if left_out else ''
     print(
-        f'baseline: {out} ({len(learner.stats)} indicators, '
+        f'baseline: {out} ({len(indicators)} indicators, '
         f'{speeds[0] * args.bin_rpm:g}-{(speeds[-1] + 1) * args.bin_rpm:g} rpm in '
-        f'{len(speeds)} bins of {args.bin_rpm:g} rpm)'
+        f'{len(speeds)} bins of {args.bin_rpm:g} rpm{note})'
     )
     return 0
 

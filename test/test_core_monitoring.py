@@ -233,8 +233,12 @@ def test_a_baseline_file_holds_the_healthy_statistics_and_rules_judge_ratios_to_
     assert change is not None and change.level == Level.WARN
     assert rule.judged == pytest.approx(2.5)
     assert rule.status_values()['alert_ratio'] == 2.0
-    rule.update(0.6, 10 * level, 1600.0)  # a speed never learned: not judged
-    assert np.isnan(rule.judged)
+    # A speed never learned: judged against the absolute thresholds (0.12, 0.3), as without
+    # a baseline file; a baseline never switches detection off.
+    change = rule.update(0.6, 10 * level, 1600.0)
+    assert rule.judged == pytest.approx(10 * level) and not rule.relative
+    assert change is not None and change.level == Level.ERROR  # 10 x 0.032 > 0.3
+    assert rule.baseline_frames == [2, 1]
 
 
 def _run(seq, stamps, n=1024):

@@ -10,16 +10,19 @@ that the replay finds the shaft angle by itself.
 
 from __future__ import annotations
 
+import dataclasses
 import math
+import shutil
 from collections.abc import Sequence
 from contextlib import ExitStack
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from gerotor_ros.bag.errors import BagError
 from gerotor_ros.bag.store import BagWriter, typestore
+from gerotor_ros.core.errors import SignalError
 from gerotor_ros.core.stream import StreamInfo
 from gerotor_ros.sources import Source, SourceError, open_file, parse_channel_map
 from gerotor_ros.topics import ENCODER_TOPIC, FRAMES_TOPIC, INFO_TOPIC
@@ -41,6 +44,8 @@ class ImportSummary:
     channels: list[str]
     sample_rate_hz: float
     encoder_readings: int
+    notes: list[str] = field(default_factory=list)
+    """What the reader noticed (a file shorter than its header says, ...)."""
 
 
 def import_recording(
@@ -88,6 +93,10 @@ def import_recording(
     """
     if block_size < 1:
         raise BagError(f'block size must be at least 1, got {block_size}')
+    if not math.isfinite(sample_rate_hz) or sample_rate_hz < 0:
+        raise BagError(
+            f'sample rate must be a positive number of Hz (0: from the file), got {sample_rate_hz}'
+        )
     if speed_rpm < 0 or not math.isfinite(speed_rpm):
         raise BagError(f'speed must be a positive number of rpm, got {speed_rpm}')
     with ExitStack() as opened:  # every file opened is closed, whatever goes wrong
@@ -138,9 +147,47 @@ def _write_bag(
         extra['rotor_lobes'] = int(rotor_lobes)
     kept = [channels[i] for i in data_columns]
     info = StreamInfo(fs, block_size, tuple(kept), 'file', extra)
-    store = typestore()
+    try:  # the rules every node and the replay apply to daq/info
+        StreamInfo.from_json(info.to_json())
+    except SignalError as exc:
+        raise BagError(f'the recording cannot make a valid stream: {exc}') from None
     if out.exists():
         raise BagError(f'{out} exists already; choose another output')
+    # Written in a scratch directory beside ``out`` (the storage files are named after the
+    # bag) and moved into place only when complete: a failed import leaves no bag.
+    scratch = out.with_name(f'.{out.name}.importing')
+    if scratch.exists():
+        shutil.rmtree(scratch)  # a killed import's leftovers
+    try:
+        scratch.mkdir(parents=True)
+        summary = _write_frames(
+            sources, scratch / out.name, storage, info, names, data_columns, speed_rpm,
+            speed_channel,
+        )  # fmt: skip
+        if summary.blocks == 0:
+            raise BagError(f'{", ".join(str(p) for p in paths)}: no samples to import')
+        (scratch / out.name).rename(out)
+    except OSError as exc:
+        raise BagError(f'cannot write {out}: {exc.strerror or exc}') from None
+    finally:
+        shutil.rmtree(scratch, ignore_errors=True)
+    return dataclasses.replace(summary, bag=out)
+
+
+def _write_frames(
+    sources: Sequence[Source],
+    out: Path,
+    storage: str,
+    info: StreamInfo,
+    names: list[str],
+    data_columns: list[int],
+    speed_rpm: float,
+    speed_channel: str,
+) -> ImportSummary:
+    """Write ``daq/info``, the frames and the encoder readings into the bag ``out``."""
+    fs = info.sample_rate_hz
+    kept = list(info.channels)
+    store = typestore()
     writer = BagWriter(out, storage)
     writer.add_topic(INFO_TOPIC, 'std_msgs/msg/String', latched=True)
     writer.add_topic(FRAMES_TOPIC, 'sensor_msgs/msg/PointCloud2')
@@ -204,4 +251,5 @@ def _write_bag(
         raise BagError(str(exc)) from None
     finally:
         writer.close()
-    return ImportSummary(out, index / fs, blocks, [c.name for c in kept], fs, readings)
+    notes = [note for s in sources for note in getattr(s, 'notes', [])]  # file readers
+    return ImportSummary(out, index / fs, blocks, [c.name for c in kept], fs, readings, notes)

@@ -108,8 +108,13 @@ def build_report(bag: Path, measured: PipelineResult, contents: BagContents, op:
         'comparison': comparison,
         'alerts': measured.alerts,
         'gaps': measured.gaps,
-        'problems': contents.problems + measured.problems,
+        'problems': contents.problems
+        + measured.problems
+        + _unanalysed(measured)
+        + _baseline_problems(measured.baseline),
     }
+    if measured.baseline is not None:
+        document['baseline'] = measured.baseline
     return _clean(document)  # type: ignore[no-any-return]
 
 
@@ -203,6 +208,32 @@ degrees of freedom):</p>
 """
 
 
+def _baseline_problems(baseline: dict[str, Any] | None) -> list[str]:
+    """Return a problem when frames ran at speeds the baseline file does not cover."""
+    if baseline is None:
+        return []
+    absolute = {r: f['absolute'] for r, f in baseline['frames'].items() if f['absolute']}
+    if not absolute:
+        return []
+    speeds = ', '.join(f'{lo:g}-{hi:g}' for lo, hi in baseline['speeds_rpm'])
+    counts = ', '.join(f'{r} {n}' for r, n in absolute.items())
+    return [
+        f'baseline {baseline["file"]} covers {speeds} rpm: frames at other speeds were judged '
+        f'against the absolute thresholds ({counts} frames)'
+    ]
+
+
+def _unanalysed(measured: PipelineResult) -> list[str]:
+    """Return the problem of a stream with no channel to analyse (none otherwise)."""
+    if measured.channels:
+        return []
+    names = ', '.join(measured.info.channel_names) or 'none'
+    return [
+        f'no vibration or sound channel to analyse (channels: {names}): no levels, spectra, '
+        'TSA or alerts in this report'
+    ]
+
+
 def _figures(measured: PipelineResult, model: PipelineResult | None, out: Path) -> list[Path]:
     import matplotlib
 
@@ -212,57 +243,62 @@ def _figures(measured: PipelineResult, model: PipelineResult | None, out: Path) 
     paths = []
     names = list(measured.channels)
     units = {c.name: c.unit for c in measured.info.channels}
-    # One amplitude spectrum per analysed channel, bag and model on the same axes.
-    fig, axes = plt.subplots(len(names), 1, figsize=(10, 2.6 * len(names) + 0.6), squeeze=False)
-    top = 0.45 * measured.info.sample_rate_hz / 1e3
-    for ax, channel in zip(axes[:, 0], names):
-        summary = measured.channels[channel]
-        if summary.power is not None and summary.freqs is not None:
-            amplitude = amplitude_from_power(
-                summary.power / max(summary.spectra, 1), 2 * (summary.freqs.size - 1)
-            )
-            ax.semilogy(summary.freqs / 1e3, amplitude, label='measured (bag)')
-        sim = model.channels.get(channel) if model else None
-        if sim is not None and sim.power is not None and sim.freqs is not None:
-            amplitude = amplitude_from_power(
-                sim.power / max(sim.spectra, 1), 2 * (sim.freqs.size - 1)
-            )
-            ax.semilogy(sim.freqs / 1e3, amplitude, label='model', alpha=0.7)
-        ax.set(ylabel=f'{channel} ({units.get(channel, "")})', xlim=(0, min(12.0, top)))
-        ax.set_title(f'{channel}: amplitude spectrum, bag vs model', fontsize=10)
-        ax.legend(fontsize=8, loc='upper right')
-    axes[-1, 0].set_xlabel('frequency (kHz)')
-    fig.tight_layout()
-    paths.append(out / 'spectra.png')
-    fig.savefig(paths[-1], dpi=100)
-    plt.close(fig)
+    # A stream without a vibration or sound channel (a tach alone) has no spectra and no
+    # TSA: the report keeps the timeline and says what it could not analyse.
+    if names:
+        # One amplitude spectrum per analysed channel, bag and model on the same axes.
+        fig, axes = plt.subplots(
+            len(names), 1, figsize=(10, 2.6 * len(names) + 0.6), squeeze=False
+        )
+        top = 0.45 * measured.info.sample_rate_hz / 1e3
+        for ax, channel in zip(axes[:, 0], names):
+            summary = measured.channels[channel]
+            if summary.power is not None and summary.freqs is not None:
+                amplitude = amplitude_from_power(
+                    summary.power / max(summary.spectra, 1), 2 * (summary.freqs.size - 1)
+                )
+                ax.semilogy(summary.freqs / 1e3, amplitude, label='measured (bag)')
+            sim = model.channels.get(channel) if model else None
+            if sim is not None and sim.power is not None and sim.freqs is not None:
+                amplitude = amplitude_from_power(
+                    sim.power / max(sim.spectra, 1), 2 * (sim.freqs.size - 1)
+                )
+                ax.semilogy(sim.freqs / 1e3, amplitude, label='model', alpha=0.7)
+            ax.set(ylabel=f'{channel} ({units.get(channel, "")})', xlim=(0, min(12.0, top)))
+            ax.set_title(f'{channel}: amplitude spectrum, bag vs model', fontsize=10)
+            ax.legend(fontsize=8, loc='upper right')
+        axes[-1, 0].set_xlabel('frequency (kHz)')
+        fig.tight_layout()
+        paths.append(out / 'spectra.png')
+        fig.savefig(paths[-1], dpi=100)
+        plt.close(fig)
 
-    name = next((n for n in names if units.get(n) != 'Pa'), names[0])
-    m = measured.channels[name]
-    fig, axes = plt.subplots(1, 3, figsize=(13, 3.8))
-    for ax, shaft in zip(axes, ('input', 'idle', 'output')):
-        rec = m.tsa.get(shaft)
-        if rec is not None:
-            ax.plot(
-                np.linspace(0, 360, rec.tsa.size, endpoint=False),
-                rec.tsa,
-                label=f'bag (N={rec.n_averages})',
-            )
-        if model and name in model.channels and shaft in model.channels[name].tsa:
-            srec = model.channels[name].tsa[shaft]
-            ax.plot(
-                np.linspace(0, 360, srec.tsa.size, endpoint=False),
-                srec.tsa,
-                label='model',
-                alpha=0.7,
-            )
-        ax.set(xlabel=f'{shaft} shaft angle (deg)', ylabel=f'{name} ({units.get(name, "")})',
-               title=f'TSA of {name}, {shaft} shaft')  # fmt: skip
-        ax.legend(fontsize=8)
-    fig.tight_layout()
-    paths.append(out / 'tsa.png')
-    fig.savefig(paths[-1], dpi=100)
-    plt.close(fig)
+        name = next((n for n in names if units.get(n) != 'Pa'), names[0])
+        m = measured.channels[name]
+        fig, axes = plt.subplots(1, 3, figsize=(13, 3.8))
+        for ax, shaft in zip(axes, ('input', 'idle', 'output')):
+            rec = m.tsa.get(shaft)
+            if rec is not None:
+                ax.plot(
+                    np.linspace(0, 360, rec.tsa.size, endpoint=False),
+                    rec.tsa,
+                    label=f'bag (N={rec.n_averages})',
+                )
+            if model and name in model.channels and shaft in model.channels[name].tsa:
+                srec = model.channels[name].tsa[shaft]
+                ax.plot(
+                    np.linspace(0, 360, srec.tsa.size, endpoint=False),
+                    srec.tsa,
+                    label='model',
+                    alpha=0.7,
+                )
+            ax.set(xlabel=f'{shaft} shaft angle (deg)', ylabel=f'{name} ({units.get(name, "")})',
+                   title=f'TSA of {name}, {shaft} shaft')  # fmt: skip
+            ax.legend(fontsize=8)
+        fig.tight_layout()
+        paths.append(out / 'tsa.png')
+        fig.savefig(paths[-1], dpi=100)
+        plt.close(fig)
 
     fig, axes = plt.subplots(2, 1, figsize=(10, 5), sharex=True)
     if measured.speeds:

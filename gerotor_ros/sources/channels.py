@@ -6,6 +6,7 @@ channel, ``name:unit:source[:scale[:sensitivity_mv]]``.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -78,6 +79,11 @@ def parse_channel_map(entries: Sequence[str]) -> list[ChannelSpec]:
             raise SourceError(
                 f'channel map entry {entry!r}: scale and sensitivity must be numbers'
             ) from None
+        if not (math.isfinite(scale) and scale != 0 and math.isfinite(sens) and sens >= 0):
+            raise SourceError(
+                f'channel map entry {entry!r}: scale must be a finite number other than 0 '
+                f'and sensitivity a finite number >= 0 mV, got {scale!r} and {sens!r}'
+            )
         try:
             check_channel_name(parts[0])
         except GerotorError as exc:

@@ -9,6 +9,7 @@ CSV; MATLAB files (scipy.io for v5, h5py for v7.3) are loaded whole, as MATLAB d
 from __future__ import annotations
 
 import csv
+import math
 from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
@@ -39,6 +40,8 @@ class FileSource(SourceBase):
     ----------
     fs : float
         Sample rate of the recording (Hz).
+    notes : list of str
+        What the reader noticed that the user should know (a file shorter than its header).
     info : StreamInfo
         ``daq/info`` of the stream, source ``file``.
 
@@ -61,6 +64,7 @@ class FileSource(SourceBase):
         self.channels = list(channels)
         self.block_size = block_size
         self._scales = scales(self.channels)
+        self.notes: list[str] = []  # what the reader noticed, for the user (a cut-off file)
         self.fs = self._open(sample_rate_hz)
         self.info = stream_info(self.channels, self.fs, block_size, 'file', file=str(self.path))
 
@@ -95,14 +99,59 @@ class SoundFileSource(FileSource):
             raise SourceError(f'{self.path}: not a readable sound file: {exc}') from None
         self._columns = [column_index(c, meta.channels, 'sound file') for c in self.channels]
         self._soundfile = soundfile
+        self._frames = int(meta.frames)
+        declared = _wav_declared_frames(self.path)
+        if declared is not None and declared > self._frames:
+            # libsndfile reads a cut-off WAV up to its end without a word.
+            self.notes.append(
+                f'{self.path}: holds {self._frames} of the {declared} samples its header '
+                f'announces ({self._frames / meta.samplerate:.3f} of '
+                f'{declared / meta.samplerate:.3f} s): the file was cut off'
+            )
+        if fs and fs != meta.samplerate:
+            self.notes.append(
+                f'{self.path}: the header says {meta.samplerate:g} Hz; the given '
+                f'{fs:g} Hz is not used'
+            )
         # The header's rate is what the samples were taken at: sample_rate_hz is not used.
         return float(meta.samplerate)
 
     def _read(self) -> Iterator[FloatArray]:
-        for raw in self._soundfile.blocks(
-            str(self.path), blocksize=self.block_size, dtype='float64', always_2d=True
-        ):
-            yield raw[:, self._columns] * self._scales
+        read = 0
+        try:
+            for raw in self._soundfile.blocks(
+                str(self.path), blocksize=self.block_size, dtype='float64', always_2d=True
+            ):
+                read += raw.shape[0]
+                yield raw[:, self._columns] * self._scales
+        except RuntimeError as exc:  # libsndfile on a damaged or cut-off FLAC
+            raise SourceError(
+                f'{self.path}: damaged or cut off after {read} of {self._frames} samples ({exc})'
+            ) from None
+
+
+def _wav_declared_frames(path: Path) -> int | None:
+    """Return the sample frames a WAV file's ``data`` chunk header declares (None: no WAV)."""
+    try:
+        with path.open('rb') as f:
+            head = f.read(12)
+            if len(head) < 12 or head[:4] != b'RIFF' or head[8:12] != b'WAVE':
+                return None
+            block_align = 0
+            while chunk := f.read(8):
+                if len(chunk) < 8:
+                    return None
+                size = int.from_bytes(chunk[4:], 'little')
+                if chunk[:4] == b'fmt ':
+                    fmt = f.read(size + size % 2)
+                    block_align = int.from_bytes(fmt[12:14], 'little')
+                elif chunk[:4] == b'data':
+                    return size // block_align if block_align else None
+                else:
+                    f.seek(size + size % 2, 1)
+    except OSError:
+        return None
+    return None
 
 
 class TdmsSource(FileSource):
@@ -172,6 +221,7 @@ class CsvSource(FileSource):
                 cols.append(column_index(c, len(names), 'CSV file'))
         self._columns = cols
         time_col = names.index('time_s') if 'time_s' in names else None
+        self._time_col = time_col
         if fs:
             return float(fs)
         if time_col is None:
@@ -195,13 +245,22 @@ class CsvSource(FileSource):
             if self._has_header:
                 next(reader)
             rows: list[list[float]] = []
+            last_t = -math.inf
             for line, row in enumerate(reader, start=2 if self._has_header else 1):
                 try:
                     rows.append([float(row[i]) for i in self._columns])
+                    t = float(row[self._time_col]) if self._time_col is not None else math.inf
                 except (ValueError, IndexError):
                     raise SourceError(
                         f'{self.path}: line {line} is not numeric in the mapped columns'
                     ) from None
+                if self._time_col is not None:
+                    if not t > last_t:  # a recording that steps back is two recordings
+                        raise SourceError(
+                            f'{self.path}: line {line}: time_s {t:g} does not increase '
+                            f'(previous {last_t:g}); split the file where its clock restarts'
+                        )
+                    last_t = t
                 if len(rows) == self.block_size:
                     yield np.asarray(rows) * self._scales
                     rows = []
@@ -222,7 +281,12 @@ class MatSource(FileSource):
                 raise SourceError(
                     f'channel {c.name}: no variable {name!r} in {self.path}; it has {known}'
                 )
-            data = np.asarray(variables[name], dtype=np.float64)
+            try:
+                data = np.asarray(variables[name], dtype=np.float64)
+            except (TypeError, ValueError):
+                raise SourceError(
+                    f'channel {c.name}: variable {name!r} of {self.path} is not numeric'
+                ) from None
             if data.ndim == 1 or 1 in data.shape:
                 columns.append(data.reshape(-1))
                 continue

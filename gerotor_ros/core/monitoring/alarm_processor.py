@@ -26,7 +26,7 @@ from gerotor_ros.core.monitoring.alarms import (
     Transition,
     block_sensor_stats,
 )
-from gerotor_ros.core.monitoring.baseline import load_baseline
+from gerotor_ros.core.monitoring.baseline import Baseline, load_baseline
 from gerotor_ros.core.monitoring.config import DetectorSettings
 from gerotor_ros.core.stream import StreamInfo
 
@@ -58,8 +58,9 @@ class AlarmProcessor:
         self.settings = settings = DetectorSettings.of(params)
         self.channel: str = settings.channel
         self.rules = {r: AlarmRule(config) for r, config in settings.rules.items()}
+        self.baseline: Baseline | None = None
         if settings.baseline_file:
-            baseline = load_baseline(settings.baseline_file)
+            self.baseline = baseline = load_baseline(settings.baseline_file)
             if baseline.channel != self.channel:
                 raise ParameterError(
                     f'baseline file {settings.baseline_file} was learned on channel '
@@ -111,6 +112,33 @@ class AlarmProcessor:
                 f'detector channel {self.channel!r} is not in daq/info {info.channel_names}: '
                 'no process alarms'
             )
+
+    def baseline_summary(self) -> dict[str, Any] | None:
+        """Return what the baseline file covered, or None without a baseline file.
+
+        Its speed ranges, and per rule the frames judged as ratios to it and those judged
+        against the absolute thresholds (at speeds it does not cover).
+        """
+        if self.baseline is None:
+            return None
+        b = self.baseline
+        keys = sorted({k for levels in b.levels.values() for k in levels})
+        ranges: list[list[float]] = []
+        for k in keys:  # contiguous bins as one range
+            if ranges and abs(ranges[-1][1] - k * b.bin_rpm) < 1e-9:
+                ranges[-1][1] = (k + 1) * b.bin_rpm
+            else:
+                ranges.append([k * b.bin_rpm, (k + 1) * b.bin_rpm])
+        return {
+            'file': self.settings.baseline_file,
+            'channel': b.channel,
+            'bin_rpm': b.bin_rpm,
+            'speeds_rpm': ranges,
+            'frames': {
+                name: {'relative': rule.baseline_frames[0], 'absolute': rule.baseline_frames[1]}
+                for name, rule in self.rules.items()
+            },
+        }
 
     def rule(self, name: str) -> AlarmRule:
         """Return the rule of a status name (``gerotor/cavitation``) or a rule name."""

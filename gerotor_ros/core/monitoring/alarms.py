@@ -140,13 +140,18 @@ class AlarmRule:
     _learn_until: float | None = None
     _last_t: float = -math.inf
     _reference: dict[int, float] | None = None
+    relative: bool = False
+    """Whether the last judged value was a ratio to the baseline (False: absolute)."""
+    baseline_frames: list[int] = field(default_factory=lambda: [0, 0])
+    """Frames judged against the reference file: [as ratios, absolute (speed not covered)]."""
 
     def load_reference(self, levels: dict[int, float]) -> None:
         """Judge against healthy levels per speed bin (``int(rpm // baseline_bin_rpm)``).
 
         The value is then divided by the level of its speed bin (or of a neighbouring bin)
-        and compared with ``baseline_alert`` / ``baseline_danger``; a speed far from every
-        learned bin is not judged.
+        and compared with ``baseline_alert`` / ``baseline_danger``; at a speed far from every
+        learned bin the absolute ``alert`` / ``danger`` apply (a baseline never switches
+        detection off), counted in :attr:`baseline_frames`.
         """
         self._reference = {k: v for k, v in levels.items() if v > 0 and math.isfinite(v)}
 
@@ -175,7 +180,7 @@ class AlarmRule:
     def thresholds(self) -> tuple[float, float]:
         """Return the (alert, danger) thresholds in force (ratios with a reference)."""
         c = self.config
-        if self._reference is not None:
+        if self._reference is not None and self.relative:
             return c.baseline_alert, c.baseline_danger
         return c.alert, c.danger
 
@@ -199,8 +204,13 @@ class AlarmRule:
             key = int(speed // c.baseline_bin_rpm)
             for k in (key, key - 1, key + 1):
                 if k in self._reference:
+                    self.relative = True
+                    self.baseline_frames[0] += 1
                     return value / self._reference[k]
-            return math.nan  # a speed the healthy recordings never ran at
+            # A speed the healthy recordings never ran at: the absolute thresholds.
+            self.relative = False
+            self.baseline_frames[1] += 1
+            return value
         if c.baseline_s <= 0:
             return value
         key = int(speed // c.baseline_bin_rpm) if math.isfinite(speed) else -1
@@ -265,7 +275,7 @@ class AlarmRule:
             if not c.enabled:
                 return 'disabled (enabled: false)'
             return f'gated: speed outside [{c.min_speed_rpm:g}, {c.max_speed_rpm:g}] rpm'
-        ref = ' x baseline' if c.baseline_s > 0 or self._reference is not None else ''
+        ref = ' x baseline' if c.baseline_s > 0 or self.relative else ''
         alert, danger = self.thresholds
         return f'{c.indicator} {self.judged:.4g}{ref} (alert {alert:g}, danger {danger:g})'
 

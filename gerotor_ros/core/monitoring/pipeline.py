@@ -164,6 +164,9 @@ class PipelineResult:
     """With ``window_s``: window number (from the first sample) -> channel -> the summary
     of the frames that start in it (no spectra, no TSA)."""
     window_s: float = 0.0
+    baseline: dict[str, Any] | None = None
+    """With a detector baseline file: what it covered
+    (:meth:`~gerotor_ros.core.monitoring.alarm_processor.AlarmProcessor.baseline_summary`)."""
 
 
 def part_channels(channels: list[str], detector_channel: str, part: tuple[int, int]) -> list[str]:
@@ -499,6 +502,7 @@ class MonitoringPipeline:
             angle=self.tsa.angle_quality() if self.tsa is not None else {},
             windows=self.windows,
             window_s=self.window_s,
+            baseline=self.alarms.baseline_summary() if self.alarms is not None else None,
         )
 
 
