@@ -8,13 +8,8 @@ import numpy as np
 import pytest
 
 from gerotor_ros.core.errors import ParameterError
-from gerotor_ros.core.monitoring.alarms import (
-    AlarmRule,
-    Level,
-    RuleConfig,
-    SensorCheck,
-    block_sensor_stats,
-)
+from gerotor_ros.core.monitoring.alarms import AlarmRule, Level, RuleConfig
+from gerotor_ros.core.monitoring.sensor_checks import SensorCheck, block_sensor_stats
 
 
 def _rule(**kw):

@@ -15,9 +15,9 @@ from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
-from gerotor_ros.core.monitoring.alarms import sensor_channel
 from gerotor_ros.core.monitoring.config import RULES, MonitoringParams
 from gerotor_ros.core.monitoring.pipeline import RMS_VALUES, ChannelSummary, PipelineResult
+from gerotor_ros.core.monitoring.sensor_checks import sensor_channel
 
 LEVELS = ('OK', 'WARN', 'ERROR')
 """Alarm levels of the ``<rule>_level`` columns, lowest first."""

@@ -13,8 +13,9 @@ from typing import Any
 from rclpy.time import Time
 
 from gerotor_ros.core.monitoring.alarm_processor import AlarmProcessor, SensorChange
-from gerotor_ros.core.monitoring.alarms import Level, Transition, sensor_status_name
+from gerotor_ros.core.monitoring.alarms import Level, Transition
 from gerotor_ros.core.monitoring.config import DETECTOR_SPECS, RULES, RUN_TIME_RULE_KEYS
+from gerotor_ros.core.monitoring.sensor_checks import sensor_status_name
 from gerotor_ros.core.monitoring.sequencer import Block, Rejected
 from gerotor_ros.core.stream import StreamInfo, stamp_to_ns
 from gerotor_ros.ros import qos

@@ -19,15 +19,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from gerotor_ros.core.errors import ParameterError
-from gerotor_ros.core.monitoring.alarms import (
-    AlarmRule,
-    Level,
-    SensorCheck,
-    Transition,
-    block_sensor_stats,
-)
+from gerotor_ros.core.monitoring.alarms import AlarmRule, Level, Transition
 from gerotor_ros.core.monitoring.baseline import Baseline, load_baseline
 from gerotor_ros.core.monitoring.config import DetectorSettings
+from gerotor_ros.core.monitoring.sensor_checks import SensorCheck, block_sensor_stats
 from gerotor_ros.core.stream import StreamInfo
 
 Params = Mapping[str, Any]

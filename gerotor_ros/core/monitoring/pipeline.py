@@ -25,9 +25,10 @@ from numpy.typing import NDArray
 
 from gerotor_ros.core.errors import SignalError
 from gerotor_ros.core.monitoring.alarm_processor import AlarmProcessor
-from gerotor_ros.core.monitoring.alarms import Level, sensor_channel, sensor_status_name
+from gerotor_ros.core.monitoring.alarms import Level
 from gerotor_ros.core.monitoring.band_processor import BandProcessor
 from gerotor_ros.core.monitoring.config import MonitoringParams
+from gerotor_ros.core.monitoring.sensor_checks import sensor_channel, sensor_status_name
 from gerotor_ros.core.monitoring.sequencer import (
     Block,
     BlockSequencer,
