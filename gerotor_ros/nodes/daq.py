@@ -19,9 +19,10 @@ from rclpy.clock import Clock, ClockType  # type: ignore[attr-defined]
 
 from gerotor_ros.core.errors import ParameterError
 from gerotor_ros.ros import qos
+from gerotor_ros.ros.errors import NodeFinishedError
 from gerotor_ros.ros.frames import frames_message, info_message
 from gerotor_ros.ros.messages import PointCloud2, String
-from gerotor_ros.ros.node import GerotorNode, NodeFinishedError, run_node
+from gerotor_ros.ros.node import GerotorNode, run_node
 from gerotor_ros.sources import (
     NidaqmxSource,
     SoundCardSource,

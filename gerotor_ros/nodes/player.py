@@ -19,9 +19,10 @@ from gerotor_ros.bag.errors import BagError
 from gerotor_ros.bag.store import RawMessage, read_messages, topic_types
 from gerotor_ros.core.errors import ParameterError
 from gerotor_ros.ros import qos
+from gerotor_ros.ros.errors import NodeFinishedError
 from gerotor_ros.ros.messages import Clock as ClockMsg
 from gerotor_ros.ros.messages import clock_message, message_class
-from gerotor_ros.ros.node import GerotorNode, NodeFinishedError, run_node
+from gerotor_ros.ros.node import GerotorNode, run_node
 from gerotor_ros.specs.bags import PLAYER_SPECS
 from gerotor_ros.topics import LATCHED_TOPICS
 

@@ -19,9 +19,10 @@ from gerotor_ros.core.errors import GerotorError, ParameterError
 from gerotor_ros.core.rig.config import SIM_RIG_SPECS
 from gerotor_ros.core.rig.simulated import build_rig
 from gerotor_ros.ros import qos
+from gerotor_ros.ros.errors import NodeFinishedError
 from gerotor_ros.ros.frames import frames_message, info_message
 from gerotor_ros.ros.messages import JointState, PointCloud2, String, joint_readings
-from gerotor_ros.ros.node import GerotorNode, NodeFinishedError, run_node
+from gerotor_ros.ros.node import GerotorNode, run_node
 
 TRUTH_CHANNELS = ['dte12_m', 'dte23_m', 'contact12', 'contact23', 'a12_m_s2', 'omega1_rad_s']
 

@@ -17,6 +17,7 @@ from gerotor_ros import interrupted_while_loading
 from gerotor_ros.core.errors import GerotorError, ParameterError
 from gerotor_ros.core.params import ParamSet
 from gerotor_ros.ros import qos
+from gerotor_ros.ros.errors import NodeFinishedError
 from gerotor_ros.ros.messages import (
     DiagnosticArray,
     DiagnosticStatus,
@@ -30,10 +31,6 @@ try:
     from rclpy.event_handler import PublisherEventCallbacks
 except ImportError:  # Humble: the same class lived in rclpy.qos_event
     from rclpy.qos_event import PublisherEventCallbacks
-
-
-class NodeFinishedError(Exception):
-    """Raised from a callback when a node has done its job (e.g. a finite simulation)."""
 
 
 class GerotorNode(Node):
