@@ -176,16 +176,26 @@ def generate(case: Case) -> tuple[list[str], np.ndarray]:
     return ['accel_x', 'tach'], np.column_stack([x, tach]).astype('<f4')
 
 
-def write_case(case: Case, path: Path) -> Path:
-    """Write ``case`` as a contract bag (daq/info + daq/frames) at ``path``; return it."""
+def write_case(
+    case: Case, path: Path, tach: bool = True, empty_encoder_topic: bool = False
+) -> Path:
+    """Write ``case`` as a contract bag (daq/info + daq/frames) at ``path``; return it.
+
+    ``tach=False`` leaves the tach channel out; ``empty_encoder_topic`` adds an
+    ``encoder/joint_states`` connection that carries no message (a recorder subscribed to an
+    encoder that never published).
+    """
     from bagtools import write_stream_bag
 
     names, samples = generate(case)
+    channels = [{'name': 'accel_x', 'unit': 'm/s^2'}, {'name': 'tach', 'unit': 'V'}]
+    if not tach:
+        names, samples, channels = names[:1], samples[:, :1], channels[:1]
     info = {
         'sample_rate_hz': case.fs,
         'block_size': case.block,
         'source': 'file',
-        'channels': [{'name': 'accel_x', 'unit': 'm/s^2'}, {'name': 'tach', 'unit': 'V'}],
+        'channels': channels,
         'gear_teeth': list(case.teeth),
         'rotor_lobes': case.lobes,
     }
@@ -196,7 +206,8 @@ def write_case(case: Case, path: Path) -> Path:
         )
         for k in range(samples.shape[0] // case.block)
     )
-    return write_stream_bag(path, json.dumps(info), names, blocks, case.t0_ns)
+    step = 100 if empty_encoder_topic else 0  # the connection, and no reading (no angles)
+    return write_stream_bag(path, json.dumps(info), names, blocks, case.t0_ns, step)
 
 
 def corpus(quick: bool = False) -> list[Case]:

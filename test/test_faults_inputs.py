@@ -290,3 +290,51 @@ def test_an_empty_wav_is_refused_and_leaves_no_bag(tmp_path):
                     '--channel-map', 'accel_x:m/s^2:0', cwd=tmp_path)  # fmt: skip
     assert done.returncode == 2 and 'no samples to import' in done.stderr, done.stderr
     assert _left_behind(tmp_path) == []
+
+
+# -------------------------------------------------------------------- angle source by data
+
+
+@pytest.mark.parametrize('label', ['cavitation', 'backlash'])
+def test_an_encoder_topic_without_readings_gives_way_to_the_tacholess_angle(tmp_path, label):
+    """A recorder subscribed to an encoder that never published, and no tach: the data decide."""
+    from corpus import judge
+
+    from gerotor_ros.bag.replay import replay_bag
+    from gerotor_ros.bag.store import topic_types
+    from gerotor_ros.core.monitoring.config import MonitoringParams
+
+    case = Case(label, 2000.0, seed=21, gain=3.0)
+    bag = write_case(case, tmp_path / 'bag', tach=False, empty_encoder_topic=True)
+    assert '/gerotor/encoder/joint_states' in topic_types(bag)
+    result, _ = replay_bag(bag)
+    assert result.angle['source'] == 'tacholess'
+    assert 'encoder gave no reading for 2 s of data' in result.angle['reason']
+    assert any('angle source encoder -> tacholess' in p for p in result.problems)
+    right, _, reason = judge(case, result.alerts)
+    assert right, reason
+    # The speed the tacholess line gives, within 1 % of the truth.
+    speeds = [s for _, s in result.speeds]
+    assert speeds and abs(np.median(speeds) - 2000.0) < 20.0
+    # As good as being told: the same alerts with angle_source tacholess.
+    told, _ = replay_bag(bag, params=MonitoringParams().with_tsa(angle_source='tacholess'))
+    assert {a['name'] for a in told.alerts} == {a['name'] for a in result.alerts}
+
+
+def test_an_encoder_that_publishes_keeps_the_angle(tmp_path):
+    """The fall-back is no hair trigger: readings every 2 ms keep the encoder as the source."""
+    from bagtools import write_rig_bag
+
+    from gerotor_ros.bag.replay import replay_bag
+    from gerotor_ros.core.model.params import ModelParams
+    from gerotor_ros.core.model.profile import SpeedProfile
+    from gerotor_ros.core.rig.sensors import SensorParams
+    from gerotor_ros.core.rig.simulated import SimulatedRig
+
+    rig = SimulatedRig(ModelParams.from_mapping(), SensorParams(), SpeedProfile(1200.0),
+                       ['accel_x'], 1024, 0)  # fmt: skip
+    bag = write_rig_bag(rig, 4.0, tmp_path / 'bag', encoder_rate_hz=500.0)
+    result, _ = replay_bag(bag)
+    assert result.angle['source'] == 'encoder', result.angle
+    assert not any('angle source' in p for p in result.problems)
+    assert abs(np.median([s for _, s in result.speeds]) - 1200.0) < 5.0

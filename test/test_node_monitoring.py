@@ -295,3 +295,57 @@ def test_detector_services_acknowledge_a_latched_alarm_and_relearn(launch, ros_c
     assert ros_client.spin_until(future.done)
     assert not future.result().success and 'baseline_s = 0' in future.result().message
     node.assert_alive()
+
+
+def test_tsa_node_passes_over_an_encoder_that_never_publishes(launch, ros_client):
+    """An encoder topic with a publisher and no reading, no tach: tacholess takes over live,
+    as in the replay (tsa_processor.ANGLE_SILENCE_S of data), and /diagnostics says why."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    from sensor_msgs.msg import JointState, PointCloud2
+    from std_msgs.msg import String
+
+    from gerotor_ros.ros import qos
+    from gerotor_ros.ros.frames import frames_message
+
+    statuses, features = [], []
+    ros_client.node.create_subscription(
+        DiagnosticArray, '/diagnostics', lambda m: statuses.extend(m.status), qos.EVENTS
+    )
+    ros_client.node.create_subscription(
+        JointState, '/gerotor/monitor/accel_x', features.append, qos.STREAM
+    )
+    silent = ros_client.node.create_publisher(  # noqa: F841 (its existence is the point)
+        JointState, '/gerotor/encoder/joint_states', qos.STREAM
+    )
+    info = ros_client.node.create_publisher(String, '/gerotor/daq/info', qos.LATCHED)
+    frames = ros_client.node.create_publisher(PointCloud2, '/gerotor/daq/frames', qos.STREAM)
+    node = launch('tsa', '-p', 'channels:=[accel_x]', '-p', 'frame_s:=0.2')
+    assert ros_client.spin_until(lambda: frames.get_subscription_count() > 0), node.stderr
+    ros_client.spin_for(0.5)  # the tsa node sees the encoder publisher
+    info.publish(String(data=json.dumps({
+        'sample_rate_hz': FS, 'block_size': 1024, 'source': 'file',
+        'channels': [{'name': 'accel_x', 'unit': 'm/s^2'}],
+    })))  # fmt: skip
+    ros_client.spin_for(0.3)
+    rng = np.random.default_rng(7)
+    blocks = 300  # 6 s
+    t = np.arange(1024 * blocks) / FS
+    theta = 2 * np.pi * 1500 / 60 * t
+    data = (np.cos(36 * theta) + 0.4 * np.cos(72 * theta + 0.3)
+            + 0.2 * rng.standard_normal(t.size))[:, None]  # fmt: skip
+    for k in range(blocks):
+        block = data[k * 1024 : (k + 1) * 1024].astype(np.float32)
+        frames.publish(frames_message(block, ['accel_x'], round(k * 1024 * 1e9 / FS), 'rig'))
+        ros_client.spin_for(0.01)
+
+    def told():
+        return any(
+            s.name == 'gerotor/tsa'
+            and dict((v.key, v.value) for v in s.values).get('angle_source') == 'tacholess'
+            for s in statuses
+        )
+
+    assert ros_client.spin_until(told, timeout=10.0), node.stderr
+    assert 'angle source encoder -> tacholess' in node.stderr
+    speeds = [dict(zip(m.name, m.position))['speed_rpm'] for m in features]
+    assert speeds and speeds[-1] == pytest.approx(1500.0, rel=0.01)

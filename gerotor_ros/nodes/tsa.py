@@ -100,6 +100,9 @@ class TsaNode(GerotorNode):
             self.report_error(f'block at {block.stamp_ns} ns dropped, tracking restarts: {exc}')
             processor.restart()
             return
+        for note in processor.take_notes():  # auto passed over a silent angle source
+            self.report_error(note, 'angle source')
+            self._subscribe_encoder(processor.source == 'encoder')
         for record in records:
             self._publish_tsa(record)
         for frame in frames:
@@ -151,6 +154,8 @@ class TsaNode(GerotorNode):
             missing_samples=self.input.sequencer.missing_samples,
         )
         processor = self.processor
+        if processor is not None:
+            values.update(angle_source=processor.source, angle_source_reason=processor.reason)
         if processor is not None and not processor.has_angle() and self.input.blocks > 200:
             return 'WARN', 'no shaft angle: check the tach channel or the encoder', values
         return level, message, values

@@ -379,6 +379,8 @@ class MonitoringPipeline:
             self._problem('tsa', f'block at {batch[0].stamp_ns} ns: {exc}; tracking restarts')
             self.tsa.restart()
             frames, records = [], []
+        for note in self.tsa.take_notes():
+            self._problem('angle source', note)
         for rec in records:
             self.channels[rec.channel].tsa[rec.record.shaft] = rec.record
         for frame in frames:

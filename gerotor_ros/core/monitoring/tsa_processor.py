@@ -28,6 +28,14 @@ if TYPE_CHECKING:  # the compiled kernels load only where the tsa processor is b
 
 Params = Mapping[str, Any]
 
+ANGLE_SILENCE_S = 2.0
+"""With ``angle_source: auto``: an encoder that gives no reading, or a tach channel that
+gives no pulse, for this long of data is passed over for the next source that can give the
+angle (the stream's data decide, not which topics exist)."""
+
+AUTO_ORDER = ('tach', 'encoder', 'constant', 'tacholess')
+"""The order in which ``auto`` tries the angle sources."""
+
 
 @dataclass(frozen=True)
 class FrameOutput:
@@ -77,8 +85,25 @@ class TsaProcessor:
         self.channels = [n for n in wanted if channels is None or n in channels]
         self.problems: list[str] = []
         self.source = resolve_angle_source(settings, info, encoder_available)
+        self.auto = settings.angle_source == 'auto'
+        self.reason = _first_reason(self.source, settings) if self.auto else 'configured'
+        self.notes: list[str] = []  # angle-source changes since the caller last took them
+        self._passed_over: set[str] = set()
+        self._wanted = wanted
+        self._encoder_available = encoder_available
+        self._last_angle_index: int | None = None  # stream sample of the source's last knot
         self._tach_column: int | None = None
         self._line_column: int | None = None
+        self._pick_columns()
+        self._origin: int | None = None  # stream index of the monitors' sample 0
+        self.suspended: set[str] = set()  # channels left out while their samples are NaN
+        self._build()
+
+    def _pick_columns(self) -> None:
+        """Set the columns the angle source reads (tach, or the tracked line)."""
+        info, settings, wanted = self.info, self.settings, self._wanted
+        self._tach_column = None
+        self._line_column = None
         if self.source == 'tach':
             if settings.tach_channel in self.columns:
                 self._tach_column = self.columns[settings.tach_channel]
@@ -100,9 +125,36 @@ class TsaProcessor:
                 'angle_source constant needs speed_rpm > 0: no shaft speed '
                 '(gerotor replay --speed-rpm, or the tsa parameter speed_rpm)'
             )
-        self._origin: int | None = None  # stream index of the monitors' sample 0
-        self.suspended: set[str] = set()  # channels left out while their samples are NaN
-        self._build()
+
+    def _fall_back(self, index: int) -> None:
+        """Pass over a silent angle source for the next one ``auto`` can use; restart."""
+        silent = self.source
+        self._passed_over.add(silent)
+        candidates = [
+            s for s in AUTO_ORDER[AUTO_ORDER.index(silent) + 1 :]
+            if s not in self._passed_over
+            and (s != 'encoder' or self._encoder_available)
+            and (s != 'constant' or self.settings.speed_rpm > 0)
+            and (s != 'tacholess' or self._wanted)
+        ]  # fmt: skip
+        if not candidates:
+            return
+        what = 'reading' if silent == 'encoder' else 'pulse'
+        self.source = candidates[0]
+        self.reason = (
+            f'{silent} gave no {what} for {ANGLE_SILENCE_S:g} s of data '
+            f'(from {index / self.fs:.1f} s of the stream)'
+        )
+        self.notes.append(f'angle source {silent} -> {self.source}: {self.reason}')
+        self.problems = []
+        self._pick_columns()
+        self._last_angle_index = None
+        self.restart()
+
+    def take_notes(self) -> list[str]:
+        """Return the angle-source changes since the last call (for logs and reports)."""
+        notes, self.notes = self.notes, []
+        return notes
 
     def _build(self) -> None:
         from gerotor_ros.core.monitoring.chain import AngleSource, ChannelMonitor
@@ -125,7 +177,7 @@ class TsaProcessor:
 
     def angle_quality(self) -> dict[str, Any]:
         """Return where the angle comes from and how well it is known (for reports)."""
-        quality: dict[str, Any] = {'source': self.source}
+        quality: dict[str, Any] = {'source': self.source, 'reason': self.reason}
         if self.source == 'tach':
             quality['channel'] = self.settings.tach_channel
             quality['pulses'] = self.angle.pulses
@@ -173,6 +225,7 @@ class TsaProcessor:
             return
         t = t_s - self._origin / self.fs
         self.angle.add_encoder(np.array([t]), np.array([theta_rad]))
+        self._last_angle_index = self._origin + round(t * self.fs)
 
     def add_block(
         self, index: int, data: NDArray[np.floating], invalid: Sequence[str] = ()
@@ -202,8 +255,11 @@ class TsaProcessor:
                 self.suspended.add(name)
         self.begin(index)
         origin = index if self._origin is None else self._origin
+        if self._last_angle_index is None:
+            self._last_angle_index = index  # the source's silence counts from here
         if self._tach_column is not None:
-            self.angle.add_tach(data[:, self._tach_column])
+            if self.angle.add_tach(data[:, self._tach_column]):
+                self._last_angle_index = index + data.shape[0]
         elif self.tracker is not None and self._line_column is not None:
             t, theta = self.tracker.add(data[:, self._line_column])
             if t.size:
@@ -214,6 +270,16 @@ class TsaProcessor:
             self.angle.add_encoder(
                 np.array([t_end]), np.array([2 * math.pi * self.settings.speed_rpm / 60 * t_end])
             )
+        if (
+            self.auto
+            and self.source in ('tach', 'encoder')
+            and (self.source == 'encoder' or self.angle.pulses == 0)
+            and index + data.shape[0] - self._last_angle_index > ANGLE_SILENCE_S * self.fs
+        ):
+            # A tach that stops mid-run may be a stopped pump; one that never gave a pulse,
+            # and an encoder that falls silent, give no angle: the next source takes over.
+            self._fall_back(index + data.shape[0])
+            return [], []
         frames: list[FrameOutput] = []
         records: list[TsaOutput] = []
         shift = origin / self.fs
@@ -231,6 +297,16 @@ class TsaProcessor:
     def has_angle(self) -> bool:
         """Return True when the shaft angle is known (at least two angle knots)."""
         return bool(self.angle.clock.t.size >= 2)
+
+
+def _first_reason(source: str, settings: TsaSettings) -> str:
+    """Return why ``auto`` took ``source`` first."""
+    return {
+        'tach': f'the stream has the tach channel {settings.tach_channel!r}',
+        'encoder': 'encoder/joint_states is published (no tach channel)',
+        'constant': f'no tach, no encoder; speed_rpm {settings.speed_rpm:g} given',
+        'tacholess': 'no tach, no encoder, no speed_rpm: the mesh line of the vibration',
+    }[source]
 
 
 def resolve_angle_source(
