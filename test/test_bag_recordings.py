@@ -102,7 +102,11 @@ def test_a_recording_without_tach_takes_its_angle_from_the_encoder_readings(tmp_
 def test_without_tach_or_encoder_a_given_constant_speed_is_used_and_said(tmp_path):
     _write(tmp_path / 'bare', encoder=False)
     report, _ = _replay(tmp_path, tmp_path / 'bare', '--speed-rpm', str(RPM))
-    assert report['angle_source'] == {'source': 'constant', 'speed_rpm': RPM}
+    assert report['angle_source'] == {
+        'source': 'constant',
+        'speed_rpm': RPM,
+        'reason': 'no tach, no encoder; speed_rpm 2000 given',
+    }
     assert report['operating_point']['input_speed_rpm'] == pytest.approx(RPM, rel=1e-6)
     assert report['channels']['accel_x']['tsa']['input']['mesh_h1'] == pytest.approx(1.5, rel=0.02)
 
