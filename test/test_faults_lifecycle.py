@@ -91,3 +91,34 @@ def test_a_task_half_built_at_ctrl_c_prints_no_traceback_and_other_errors_still_
     finally:
         sys.unraisablehook = before
     assert 'ValueError: a real error' in stderr.getvalue()
+
+
+def test_a_middleware_teardown_that_hangs_is_ended_by_the_watchdog_and_told_apart(tmp_path):
+    """Fast DDS can deadlock destroying a node's entities (eProsima/Fast-DDS#6502): the
+    C-level watchdog ends the process, and gerotor up reads its dump as a hung teardown."""
+    import subprocess
+    import sys
+
+    from gerotor_ros.ros.bringup import _teardown_hung
+
+    script = (
+        'import time\n'
+        'import gerotor_ros.ros.node as n\n'
+        'n.TEARDOWN_WATCHDOG_S = 0.5\n'
+        'def destroy_node():\n'
+        '    n.arm_teardown_watchdog()\n'
+        '    time.sleep(30)  # stands for the deadlocked middleware call\n'
+        'destroy_node()\n'
+    )
+    done = subprocess.run(
+        [sys.executable, '-c', script], capture_output=True, text=True, timeout=60
+    )
+    assert done.returncode == 1
+    assert done.stderr.startswith('Timeout (0:00:00.5')
+    hung = tmp_path / 'detector.log'
+    hung.write_text('[INFO] end of stream\n' + done.stderr)
+    assert _teardown_hung(hung)
+    crashed = tmp_path / 'tsa.log'
+    crashed.write_text('Traceback (most recent call last):\n  File "x", in spin\nValueError\n')
+    assert not _teardown_hung(crashed)
+    assert not _teardown_hung(tmp_path / 'missing.log')

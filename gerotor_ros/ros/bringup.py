@@ -165,6 +165,18 @@ def start_source(
     )
 
 
+def _teardown_hung(log: Path) -> bool:
+    """Return whether a node's log ends with its teardown watchdog's dump (not a failure)."""
+    from gerotor_ros.ros.node import TEARDOWN_HUNG
+
+    try:
+        tail = log.read_bytes()[-20000:].decode(errors='replace')
+    except OSError:
+        return False
+    dump = tail.rfind(TEARDOWN_HUNG)
+    return dump >= 0 and ('destroy_node' in tail[dump:] or 'shutdown' in tail[dump:])
+
+
 def stop_graph(procs: dict[str, subprocess.Popen[bytes]], timeout: float = 10.0) -> dict[str, int]:
     """SIGINT every process, wait, kill what does not stop; return the exit codes."""
     for proc in procs.values():
@@ -367,7 +379,16 @@ def run_up(
         if context is not None:
             context.try_shutdown()
     bad = {n: c for n, c in codes.items() if c not in (0, -2, 130)}
+    hung = {n for n in bad if _teardown_hung(out / 'logs' / f'{n}.log')}
     print(('\n' if tty else '') + f'stopped: exit codes {codes}', file=stream)
+    if hung:
+        # Everything of the node was released (bag closed) before its watchdog fired.
+        print(
+            f'middleware teardown hung in {sorted(hung)} after the node released all it had '
+            "(upstream Fast DDS deadlock); ended by the node's watchdog",
+            file=stream,
+        )
+        bad = {n: c for n, c in bad.items() if n not in hung}
     if bad:
         print(f'nodes failed: {bad}; logs in {out / "logs"}', file=stream)
     if status.crashes:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import faulthandler
 import signal
 import sys
 import time
@@ -95,6 +96,16 @@ class GerotorNode(Node):
                 self.publish_waits += 1
                 time.sleep(PUBLISH_RETRY_S)
 
+    def destroy_node(self) -> None:
+        """Destroy the node's ROS entities; a subclass releases its own resources first.
+
+        In a node's own process (:func:`run_nodes`) this arms the teardown watchdog: all that
+        is left is the middleware's part.
+        """
+        if _IN_NODE_PROCESS:
+            arm_teardown_watchdog()
+        super().destroy_node()
+
     def report_error(self, what: str, kind: str = 'bad input') -> None:
         """Count and log (throttled) one dropped input of ``kind``; the node keeps running."""
         self.errors += 1
@@ -134,6 +145,28 @@ class GerotorNode(Node):
         statuses = [self.status(f'gerotor/{self.get_name()}', level, message, values)]
         self.publish_statuses(statuses + self.extra_statuses())
 
+
+TEARDOWN_WATCHDOG_S = 5.0
+"""Longest the middleware may take to destroy a node's entities and shut down once the node
+released everything of its own (bag closed, device stopped). Fast DDS 3.2 can deadlock in
+that teardown when a remote endpoint vanishes during a discovery timer pass (upstream
+eProsima/Fast-DDS#6502): then a C-level watchdog (``faulthandler``, which needs no GIL)
+dumps the stacks and ends the process, instead of a hang that a supervisor must kill."""
+
+TEARDOWN_HUNG = 'Timeout ('
+"""How a watchdog's dump begins (faulthandler's words); ``gerotor up`` looks for it."""
+
+
+def arm_teardown_watchdog() -> None:
+    """Start the teardown watchdog (idempotent: the first call's deadline holds)."""
+    global _WATCHDOG_ARMED
+    if not _WATCHDOG_ARMED:
+        _WATCHDOG_ARMED = True
+        faulthandler.dump_traceback_later(TEARDOWN_WATCHDOG_S, exit=True, file=sys.stderr)
+
+
+_WATCHDOG_ARMED = False
+_IN_NODE_PROCESS = False  # set by run_nodes: tests that build nodes in-process arm nothing
 
 SHUTDOWN_WAIT_S = 0.5
 """How long an error that may be a Ctrl-C waits for rclpy to shut the context down (s)."""
@@ -181,6 +214,8 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: Sequence[str] | Non
     overhead is paid per process). Each node still reads its own parameters
     (``/**/<node>:`` keys of the params files).
     """
+    global _IN_NODE_PROCESS
+    _IN_NODE_PROCESS = True
     argv = list(args) if args is not None else sys.argv
     sys.unraisablehook = _quiet_half_built_tasks
     if signal.getsignal(signal.SIGINT) is interrupted_while_loading:
@@ -240,7 +275,10 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: Sequence[str] | Non
             raise
     finally:
         for node in nodes:
-            node.destroy_node()
+            node.destroy_node()  # a node releases its own resources, then arms the watchdog
+        arm_teardown_watchdog()
         if rclpy.ok():
             rclpy.shutdown()
+        # The middleware is down: what remains (interpreter exit) is not watched.
+        faulthandler.cancel_dump_traceback_later()
     return 0

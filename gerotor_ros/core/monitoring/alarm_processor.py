@@ -1,10 +1,7 @@
 """The detector's processing: alarm rules on one channel's frame features, sensor checks.
 
-One processor per monitor; the ``tsa``, ``band_rms`` and ``detector`` nodes wrap one each,
-and the offline replay runs the same three on a bag. Each takes the events of a
-:class:`~gerotor_ros.core.monitoring.sequencer.BlockSequencer` (blocks with their stream
-index, gaps) and returns what became complete, with stream indices; the caller turns
-indices into stamps with the sequencer and publishes or accumulates.
+The ``detector`` node wraps one; the offline replay runs the same on a bag (see
+:mod:`gerotor_ros.core.monitoring` for how the processors take sequenced blocks).
 """
 
 from __future__ import annotations

@@ -1,11 +1,8 @@
 """The band_rms monitor's processing: overall, band and A-weighted levels per channel.
 
-The only owner of ``rms_overall``, ``rms1``, ``rms2``, ``band_*`` and ``dba``.
-One processor per monitor; the ``tsa``, ``band_rms`` and ``detector`` nodes wrap one each,
-and the offline replay runs the same three on a bag. Each takes the events of a
-:class:`~gerotor_ros.core.monitoring.sequencer.BlockSequencer` (blocks with their stream
-index, gaps) and returns what became complete, with stream indices; the caller turns
-indices into stamps with the sequencer and publishes or accumulates.
+The only owner of ``rms_overall``, ``rms1``, ``rms2``, ``band_*`` and ``dba``. The
+``band_rms`` node wraps one; the offline replay runs the same on a bag (see
+:mod:`gerotor_ros.core.monitoring` for how the processors take sequenced blocks).
 """
 
 from __future__ import annotations
