@@ -338,3 +338,28 @@ def test_an_encoder_that_publishes_keeps_the_angle(tmp_path):
     assert result.angle['source'] == 'encoder', result.angle
     assert not any('angle source' in p for p in result.problems)
     assert abs(np.median([s for _, s in result.speeds]) - 1200.0) < 5.0
+
+
+def test_a_gap_longer_than_the_silence_limit_does_not_pass_over_a_working_encoder():
+    """The silence of an angle source counts from the last restart, not across a gap."""
+    from gerotor_ros.core.monitoring.sequencer import Gap
+    from gerotor_ros.core.monitoring.tsa_processor import ANGLE_SILENCE_S, TsaProcessor
+    from gerotor_ros.core.stream import ChannelInfo, StreamInfo
+
+    info = StreamInfo(51200.0, 1024, (ChannelInfo('accel_x', 'm/s^2'),), 'file')
+    tsa = TsaProcessor({'channels': ['accel_x']}, info, encoder_available=True)
+    assert tsa.source == 'encoder' and tsa.auto
+    rpm = 1200.0
+
+    def run(first: int, blocks: int) -> None:
+        for k in range(first, first + blocks):
+            index = k * 1024
+            tsa.add_block(index, np.zeros((1024, 1)))
+            t = (index + 1023) / 51200.0
+            tsa.add_encoder(t, 2 * np.pi * rpm / 60 * t)
+
+    run(0, 100)  # 2 s of data with readings
+    tsa.gap(Gap(100 * 1024, 4 * 51200))  # 4 s lost, longer than the limit
+    assert 4.0 > ANGLE_SILENCE_S
+    run(100 + 200, 100)
+    assert tsa.source == 'encoder' and tsa.take_notes() == []

@@ -143,9 +143,7 @@ class TsaProcessor:
             f'(from {index / self.fs:.1f} s of the stream)'
         )
         self.notes.append(f'angle source {silent} -> {self.source}: {self.reason}')
-        self.problems = []
         self._pick_columns()
-        self._last_angle_index = None
         self.restart()
 
     def take_notes(self) -> list[str]:
@@ -194,6 +192,7 @@ class TsaProcessor:
     def restart(self) -> None:
         """Forget the angle, the averages and the frames: tracking starts at the next block."""
         self._origin = None
+        self._last_angle_index = None  # a source's silence counts from the restart (a gap)
         self._build()
 
     def gap(self, gap: Gap) -> None:
