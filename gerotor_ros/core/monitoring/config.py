@@ -389,8 +389,8 @@ class DetectorSettings:
         if isinstance(values, DetectorSettings):
             return values
         checked = DETECTOR_SPECS.validate(dict(values))
-        own = _typed(cls, DETECTOR_SPECS, {k: v for k, v in checked.items() if '.' not in k})
-        return dataclasses.replace(own, rules={r: rule_config(r, checked) for r in RULES})
+        own = {k: v for k, v in checked.items() if '.' not in k}  # the rules' keys have a dot
+        return cls(**own, rules={r: rule_config(r, checked) for r in RULES})
 
     def max_level(self, unit: str) -> float:
         """Return the largest physically possible value of a channel in ``unit``."""
