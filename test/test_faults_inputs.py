@@ -363,3 +363,13 @@ def test_a_gap_longer_than_the_silence_limit_does_not_pass_over_a_working_encode
     assert 4.0 > ANGLE_SILENCE_S
     run(100 + 200, 100)
     assert tsa.source == 'encoder' and tsa.take_notes() == []
+
+
+def test_a_csv_with_a_header_only_says_it_holds_no_samples(tmp_path):
+    path = tmp_path / 'rec.csv'
+    path.write_text('time_s,acc\n')
+    done = _gerotor('bag', 'import', str(path), '--out', str(tmp_path / 'bag'),
+                    '--channel-map', 'accel_x:m/s^2:acc', cwd=tmp_path)  # fmt: skip
+    assert done.returncode == 2, done.stderr
+    assert '0 row(s) of samples: nothing to import' in done.stderr
+    assert 'Warning' not in done.stderr and _left_behind(tmp_path) == []

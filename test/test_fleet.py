@@ -359,3 +359,11 @@ def test_a_fleet_of_bad_bags_only_still_writes_an_empty_table_and_the_reasons(tm
     assert [n for n, _, _ in COLUMNS] == pq.read_schema(tmp_path / 'out' / 'fleet.parquet').names
     summary = json.loads((tmp_path / 'out' / 'fleet.json').read_text())
     assert summary['failed'] == 2 and all(o['error'] for o in summary['outcomes'])
+
+
+def test_a_symlink_loop_among_the_bags_is_one_line_with_exit_code_2(tmp_path):
+    loop = tmp_path / 'loop'
+    loop.symlink_to(loop)  # points at itself
+    done = _fleet(str(loop), '--out', str(tmp_path / 'fleet'), cwd=tmp_path)
+    assert done.returncode == 2, done.stderr
+    assert 'Symlink loop' in done.stderr and 'Traceback' not in done.stderr

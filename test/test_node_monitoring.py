@@ -145,6 +145,10 @@ def test_cavitation_alert_rises_within_3_s_of_onset_and_never_before(launch, ros
     assert raised, f'no cavitation alert: {cavitation}'
     assert onset_s <= raised[0] <= onset_s + 3.0, cavitation
     assert 'ERROR' in [level for level, _ in cavitation]
+    # The detector's log names the levels (it printed rclpy's bytes, b'\\x01', once).
+    detector = next(p for p in procs if p.name.startswith('detector'))
+    assert 'gerotor/cavitation: WARN - hf_cavitation_index' in detector.stderr
+    assert "b'\\x" not in detector.stderr
 
 
 def test_backlash_impacts_raise_their_alert_and_the_end_of_the_stream_is_no_alarm(

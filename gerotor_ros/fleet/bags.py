@@ -55,7 +55,10 @@ def find_bags(patterns: Sequence[str], recursive: bool = False) -> list[Path]:
         if not matches:
             raise BagError(f'{pattern}: no such bag or directory')
         for match in matches:
-            path = Path(match).resolve()
+            try:
+                path = Path(match).resolve(strict=Path(match).is_symlink())
+            except (RuntimeError, OSError) as exc:  # a symlink loop, a dangling link
+                raise BagError(f'{match}: {exc}') from None
             if is_bag(path):
                 found.add(path)
             elif path.is_dir() and recursive:

@@ -13,7 +13,7 @@ from typing import Any
 from rclpy.time import Time
 
 from gerotor_ros.core.monitoring.alarm_processor import AlarmProcessor, SensorChange
-from gerotor_ros.core.monitoring.alarms import Level, Transition
+from gerotor_ros.core.monitoring.alarms import Level, Transition, level_name
 from gerotor_ros.core.monitoring.config import DETECTOR_SPECS, RULES, RUN_TIME_RULE_KEYS
 from gerotor_ros.core.monitoring.sensor_checks import sensor_status_name
 from gerotor_ros.core.monitoring.sequencer import Block, Rejected
@@ -147,7 +147,7 @@ class DetectorNode(GerotorNode):
         self.alerts_pub.publish(diagnostic_array(statuses, self._now_ns()))
         self.publish_statuses(statuses)
         for s in statuses:
-            self.get_logger().info(f'{s.name}: level {s.level} - {s.message}')
+            self.get_logger().info(f'{s.name}: {level_name(s.level)} - {s.message}')
 
     def _now_ns(self) -> int:
         return int(self.get_clock().now().nanoseconds)

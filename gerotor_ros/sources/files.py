@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import csv
 import math
+import warnings
 from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
@@ -226,15 +227,18 @@ class CsvSource(FileSource):
             return float(fs)
         if time_col is None:
             raise SourceError(f'{self.path}: no time_s column: give sample_rate_hz')
-        t = np.loadtxt(
-            self.path,
-            delimiter=',',
-            skiprows=1 if self._has_header else 0,
-            usecols=[time_col],
-            max_rows=1000,
-        )
-        steps = np.diff(t)
-        if t.size < 2 or np.any(steps <= 0):
+        try:
+            with warnings.catch_warnings():  # an empty file is said below, not warned of
+                warnings.simplefilter('ignore', UserWarning)
+                t = np.atleast_1d(np.loadtxt(
+                    self.path, delimiter=',', skiprows=1 if self._has_header else 0,
+                    usecols=[time_col], max_rows=1000,
+                ))  # fmt: skip
+        except ValueError:
+            raise SourceError(f'{self.path}: time_s is not numeric in its first rows') from None
+        if t.size < 2:
+            raise SourceError(f'{self.path}: {t.size} row(s) of samples: nothing to import')
+        if np.any(np.diff(t) <= 0):
             raise SourceError(f'{self.path}: time_s must increase')
         # Over the whole span: times printed with few decimals round every step.
         return float((t.size - 1) / float(t[-1] - t[0]))
