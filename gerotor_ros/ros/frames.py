@@ -13,10 +13,7 @@ from sensor_msgs.msg import PointCloud2, PointField
 from std_msgs.msg import String
 
 from gerotor_ros.core.errors import SignalError
-from gerotor_ros.core.stream import StreamInfo, stamp_to_ns
-
-# stamp_to_ns is ROS-free (the bag tools use it too); the nodes take it from here.
-__all__ = ['frames_array', 'frames_message', 'info_message', 'ns_to_stamp', 'stamp_to_ns']
+from gerotor_ros.core.stream import StreamInfo
 
 
 def ns_to_stamp(ns: int) -> Time:
